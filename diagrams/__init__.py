@@ -1,0 +1,1 @@
+"""Scenario schema, builders that compose `systems`, experiments, metrics and the CLI."""

@@ -1,0 +1,209 @@
+"""Compose the closed loop of DESIGN.md §2 from a scenario.
+
+station (plant, controller, camera) -> sensor slot -> planner slot -> position-control
+slot -> station. Every slot is chosen by the scenario (``method``, ``sensor``) and can
+be replaced by any system with the same port names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from diagrams.scenario import Scenario
+from diagrams.station import Station, make_station
+from systems.camera import CameraSampler, identified_camera_model
+from systems.feedforward import FeedforwardController, load_feedforward_parameters
+from systems.geometric_sensor import GeometricLineSensor
+from systems.kinematics import X_FT
+from systems.measurement_log import MeasurementLogger
+from systems.path_planner import NoSensorPlanner, PathPlanner
+from systems.pd_servo import PdVisualServo
+from systems.reference_path import ReferencePath
+from systems.vision import VisionSystem
+from systems.workpiece import Workpiece, build_workpiece
+
+
+@dataclass
+class Experiment:
+    """The built closed-loop diagram with handles to what the metrics and plots read."""
+
+    scenario: Scenario
+    diagram: Diagram
+    station: Station
+    reference_path: ReferencePath
+    workpiece: Workpiece
+    sensor: LeafSystem | None
+    planner: LeafSystem
+    feedforward: LeafSystem
+    state_log: VectorLogSink
+    q_c_log: VectorLogSink
+    correction_log: VectorLogSink
+    measurement_log: MeasurementLogger | None
+    q_initial: np.ndarray
+
+
+def uses_sensor(method: str) -> bool:
+    return method != "no-sensor"
+
+
+def feedforward_enabled(method: str) -> bool:
+    """predictive-ff and no-sensor use the ideal robot; pd-servo and predictive do not."""
+    return method in ("predictive-ff", "no-sensor")
+
+
+def build_experiment(
+    scenario: Scenario,
+    meshcat: Meshcat | None = None,
+    asset_dir: Path | None = None,
+) -> Experiment:
+    """Build the whole closed loop for ``scenario`` (validated by the loader)."""
+    rates = scenario.rates
+    reference_path = ReferencePath(scenario.reference_path)
+    workpiece = build_workpiece(scenario.workpiece, reference_path, scenario.camera.X_TC())
+    X_WB = scenario.robot.X_WB()
+    method = scenario.method
+    rendered = uses_sensor(method) and scenario.sensor == "rendered"
+
+    station = make_station(
+        scenario, workpiece=workpiece, with_camera=rendered, meshcat=meshcat, asset_dir=asset_dir
+    )
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("station", station.diagram)
+    q_initial = reference_path.joint_positions([0.0], X_WB, None)[0]
+
+    sensor = None
+    measurement_log = None
+    if uses_sensor(method):
+        identified = identified_camera_model(scenario.camera)
+        if rendered:
+            sampler = builder.AddNamedSystem(
+                "camera_sampler", CameraSampler(scenario.camera, rates.camera_period_s)
+            )
+            builder.Connect(
+                station.diagram.GetOutputPort("color_image"), sampler.GetInputPort("color_image")
+            )
+            builder.Connect(station.diagram.GetOutputPort("state"), sampler.GetInputPort("state"))
+            sensor = builder.AddNamedSystem(
+                "vision",
+                VisionSystem(
+                    scenario.vision,
+                    identified,
+                    scenario.camera,
+                    reference_path,
+                    workpiece,
+                    X_WB,
+                    rates.camera_period_s,
+                ),
+            )
+            builder.Connect(
+                sampler.GetOutputPort("stamped_image"), sensor.GetInputPort("stamped_image")
+            )
+        else:
+            sensor = builder.AddNamedSystem(
+                "geometric_sensor",
+                GeometricLineSensor(
+                    scenario.vision,
+                    identified,
+                    scenario.camera,
+                    reference_path,
+                    workpiece,
+                    X_WB,
+                    rates.camera_period_s,
+                    seed=scenario.simulation.seed,
+                ),
+            )
+            builder.Connect(station.diagram.GetOutputPort("state"), sensor.GetInputPort("state"))
+        measurement_log = builder.AddNamedSystem(
+            "measurement_log", MeasurementLogger(rates.camera_period_s)
+        )
+        builder.Connect(
+            sensor.GetOutputPort("line_measurement"),
+            measurement_log.GetInputPort("line_measurement"),
+        )
+
+    nominal_lines = workpiece.nominal_lines_R
+    if method == "no-sensor":
+        planner = NoSensorPlanner(
+            scenario.planner, reference_path, X_WB, X_FT, rates.interface_period_s, q_initial
+        )
+    elif method == "pd-servo":
+        planner = PdVisualServo(
+            scenario.pd_servo,
+            reference_path,
+            nominal_lines[scenario.pd_servo.line_index],
+            scenario.camera.X_TC(),
+            X_WB,
+            X_FT,
+            rates.interface_period_s,
+            q_initial,
+            scenario.planner.n_d,
+        )
+    else:
+        planner = PathPlanner(
+            scenario.planner,
+            reference_path,
+            nominal_lines,
+            X_WB,
+            X_FT,
+            rates.interface_period_s,
+            q_initial,
+        )
+    builder.AddNamedSystem("planner", planner)
+    if sensor is not None:
+        builder.Connect(
+            sensor.GetOutputPort("line_measurement"), planner.GetInputPort("line_measurement")
+        )
+    if planner.HasInputPort("state"):
+        builder.Connect(station.diagram.GetOutputPort("state"), planner.GetInputPort("state"))
+
+    ff_config = dataclasses.replace(scenario.feedforward, enabled=feedforward_enabled(method))
+    feedforward = builder.AddNamedSystem(
+        "feedforward",
+        FeedforwardController(
+            ff_config,
+            load_feedforward_parameters(ff_config),
+            scenario.planner.n_d,
+            rates.interface_period_s,
+            q_initial,
+            state_lead_s=rates.plant_time_step_s,
+        ),
+    )
+    builder.Connect(planner.GetOutputPort("q_d_horizon"), feedforward.GetInputPort("q_d_horizon"))
+    builder.Connect(station.diagram.GetOutputPort("state"), feedforward.GetInputPort("state"))
+    builder.Connect(feedforward.GetOutputPort("q_c"), station.diagram.GetInputPort("q_c"))
+
+    state_log = LogVectorOutput(
+        station.diagram.GetOutputPort("state"), builder, rates.plant_time_step_s
+    )
+    state_log.set_name("state_log")
+    q_c_log = LogVectorOutput(feedforward.GetOutputPort("q_c"), builder, rates.interface_period_s)
+    q_c_log.set_name("q_c_log")
+    correction_log = LogVectorOutput(
+        planner.GetOutputPort("correction"), builder, rates.interface_period_s
+    )
+    correction_log.set_name("correction_log")
+
+    diagram = builder.Build()
+    diagram.set_name("tiltrack")
+    return Experiment(
+        scenario=scenario,
+        diagram=diagram,
+        station=station,
+        reference_path=reference_path,
+        workpiece=workpiece,
+        sensor=sensor,
+        planner=planner,
+        feedforward=feedforward,
+        state_log=state_log,
+        q_c_log=q_c_log,
+        correction_log=correction_log,
+        measurement_log=measurement_log,
+        q_initial=q_initial,
+    )

@@ -1,0 +1,211 @@
+"""Run one experiment: build the diagram, simulate with progress, evaluate, write results.
+
+`run` is the library entry point (notebooks, tests); `run_from_params` takes only plain
+values, so that sweep workers can build their own diagrams (DESIGN.md §2, issue 7).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+
+from diagrams.builder import Experiment, build_experiment, uses_sensor
+from diagrams.evaluation import evaluate
+from diagrams.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+from systems.reference_path import check_reachable
+
+
+class LineLostError(RuntimeError):
+    """The sensor lost the line for longer than the planner can bridge."""
+
+
+@dataclass
+class RunResult:
+    """What one run produced: metrics, the signals behind them, and where files went."""
+
+    scenario: Scenario
+    metrics: dict
+    signals: dict = field(default_factory=dict)
+    out_dir: Path | None = None
+    files: dict = field(default_factory=dict)
+    experiment: Experiment | None = None
+    stopped_reason: str | None = None
+
+
+class Progress:
+    """One line of progress on stderr, rewritten in place on a terminal."""
+
+    def __init__(self, total_s: float, enabled: bool = True, label: str = ""):
+        self.total_s = total_s
+        self.enabled = enabled
+        self.label = label
+        self.start = time.perf_counter()
+        self._tty = sys.stderr.isatty()
+        self._last_print = -1.0
+
+    def update(self, t: float) -> None:
+        if not self.enabled:
+            return
+        wall = time.perf_counter() - self.start
+        if not self._tty and wall - self._last_print < 2.0 and t < self.total_s:
+            return
+        self._last_print = wall
+        frac = min(1.0, t / self.total_s) if self.total_s > 0 else 1.0
+        bar = "#" * int(30 * frac)
+        line = (
+            f"[tiltrack] {self.label} [{bar:<30}] {100 * frac:5.1f}%  "
+            f"sim {t:6.2f}/{self.total_s:.2f} s  wall {wall:6.1f} s"
+        )
+        end = "\r" if self._tty and t < self.total_s else "\n"
+        print(line, end=end, file=sys.stderr, flush=True)
+
+
+def simulation_duration(scenario: Scenario, reference_duration: float) -> float:
+    duration = scenario.simulation.duration_s
+    return reference_duration if duration is None else min(duration, reference_duration)
+
+
+def run(
+    scenario: Scenario,
+    out_dir: Path | str | None = None,
+    meshcat: Meshcat | None = None,
+    progress: bool = True,
+    plots: bool = True,
+) -> RunResult:
+    """Simulate ``scenario``; with ``out_dir``, write metrics.json, plots and the recording."""
+    wall_start = time.perf_counter()
+    out_path = Path(out_dir) if out_dir is not None else None
+    if out_path is not None:
+        out_path.mkdir(parents=True, exist_ok=True)
+        (out_path / "scenario.yaml").write_text(dump_scenario(scenario))
+    asset_dir = out_path / "assets" if out_path is not None else None
+
+    experiment = build_experiment(scenario, meshcat=meshcat, asset_dir=asset_dir)
+    X_WB = scenario.robot.X_WB()
+    check_reachable(experiment.reference_path, X_WB, scenario.rates.interface_period_s)
+
+    simulator = Simulator(experiment.diagram)
+    context = simulator.get_mutable_context()
+    experiment.station.set_initial_positions(context, experiment.q_initial)
+    simulator.Initialize()
+
+    duration = simulation_duration(scenario, experiment.reference_path.duration)
+    if meshcat is not None and scenario.visualization.record_html:
+        meshcat.StartRecording(frames_per_second=1.0 / scenario.visualization.publish_period_s)
+
+    bar = Progress(duration, progress, label=f"{scenario.name} / {scenario.method}")
+    stopped_reason = None
+    chunk = 0.1
+    t = 0.0
+    while t < duration - 1e-9:
+        t = min(duration, t + chunk)
+        simulator.AdvanceTo(t)
+        bar.update(t)
+        stopped_reason = line_lost_reason(experiment, context, t)
+        if stopped_reason is not None:
+            bar.update(duration)
+            break
+
+    result = RunResult(scenario=scenario, metrics={}, out_dir=out_path, experiment=experiment)
+    result.stopped_reason = stopped_reason
+    result.signals = evaluate(experiment, context)
+    result.metrics = result.signals.pop("metrics")
+    result.metrics["sim_time_s"] = float(context.get_time())
+    result.metrics["wall_time_s"] = float(time.perf_counter() - wall_start)
+    result.metrics["stopped_reason"] = stopped_reason
+
+    if meshcat is not None and scenario.visualization.record_html:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    if out_path is not None:
+        write_outputs(result, meshcat, plots)
+    if stopped_reason is not None:
+        print(f"[tiltrack] run stopped: {stopped_reason}", file=sys.stderr)
+    return result
+
+
+def line_lost_reason(experiment: Experiment, context, t: float) -> str | None:
+    """A message when the line has been out of sight too long during the motion."""
+    if experiment.measurement_log is None:
+        return None
+    timeout = experiment.scenario.simulation.line_lost_timeout_s
+    t0, _ = experiment.reference_path.constant_speed_interval()
+    if t < t0 + timeout:
+        return None
+    log_context = experiment.measurement_log.GetMyContextFromRoot(context)
+    history = experiment.measurement_log.measurements(log_context)
+    last_valid = max((m.exposure_time for m in history if m.any_valid), default=-np.inf)
+    if t - last_valid <= timeout:
+        return None
+    last = f"{last_valid:.2f} s" if np.isfinite(last_valid) else "never"
+    reasons = sorted({line.reason for m in history[-3:] for line in m.lines if not line.valid})
+    detail = f" ({'; '.join(r for r in reasons if r)})" if reasons else ""
+    return (
+        f"the line is out of view: no valid line for {t - last_valid:.2f} s at t = {t:.2f} s "
+        f"(last seen: {last}){detail}; the robot was brought back to the reference path and "
+        "the run stopped"
+    )
+
+
+def write_outputs(result: RunResult, meshcat: Meshcat | None, plots: bool) -> None:
+    from diagrams.plots import plot_run
+
+    out = result.out_dir
+    metrics_file = out / "metrics.json"
+    metrics_file.write_text(json.dumps(result.metrics, indent=2))
+    result.files["metrics"] = metrics_file
+    if plots:
+        result.files.update(plot_run(result.signals, result.metrics, out))
+    if meshcat is not None and result.scenario.visualization.record_html:
+        html = out / "recording.html"
+        html.write_text(meshcat.StaticHtml())
+        result.files["recording"] = html
+
+
+def make_meshcat() -> Meshcat:
+    """A Meshcat server on localhost only (tests and headless runs)."""
+    from pydrake.geometry import MeshcatParams
+
+    params = MeshcatParams()
+    params.host = "localhost"
+    return Meshcat(params)
+
+
+def run_from_params(params: dict) -> dict:
+    """Run from plain values (for sweep workers); returns the metrics dict.
+
+    Keys: ``scenario`` (file or shipped name), ``method``, ``sensor``, ``seed``,
+    ``speed_m_s``, ``duration_s``, ``overrides`` ({dotted.field: value}), ``out_dir``.
+    """
+    overrides = dict(params.get("overrides") or {})
+    for key, dotted in (
+        ("method", "method"),
+        ("sensor", "sensor"),
+        ("seed", "simulation.seed"),
+        ("speed_m_s", "reference_path.speed_m_s"),
+        ("duration_s", "simulation.duration_s"),
+    ):
+        if params.get(key) is not None:
+            overrides[dotted] = params[key]
+    overrides.setdefault("visualization.meshcat", False)
+    scenario = load_scenario(params["scenario"], overrides)
+    result = run(scenario, out_dir=params.get("out_dir"), progress=False, plots=False)
+    return result.metrics
+
+
+__all__ = [
+    "LineLostError",
+    "RunResult",
+    "ScenarioError",
+    "make_meshcat",
+    "run",
+    "run_from_params",
+    "uses_sensor",
+]

@@ -1,0 +1,101 @@
+"""The KR6 stand-in (DESIGN.md §4.1) and the floor, added to a MultibodyPlant.
+
+The model lives in the Drake package ``tiltrack_models`` (models/package.xml), so
+nothing is fetched at run time. Frames: ``base`` (welded to the world at X_WB),
+``flange``, ``tcp`` (tip of the glue nozzle, X_FT = systems.kinematics.X_FT).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    Box,
+    GeometryId,
+    GeometryInstance,
+    IllustrationProperties,
+    PerceptionProperties,
+    RenderLabel,
+    Rgba,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+
+PACKAGE_NAME = "tiltrack_models"
+KR6_URL = f"package://{PACKAGE_NAME}/kr6/kr6.urdf"
+FLOOR_RGBA = Rgba(0.75, 0.75, 0.72, 1.0)
+
+
+def models_dir() -> Path:
+    """Absolute path of the repository's models/ folder (the package root)."""
+    return Path(__file__).resolve().parent.parent / "models"
+
+
+def add_package_paths(parser: Parser) -> None:
+    """Registers models/package.xml as ``tiltrack_models`` with the parser's package map."""
+    package_map = parser.package_map()
+    if not package_map.Contains(PACKAGE_NAME):
+        package_map.AddPackageXml(str(models_dir() / "package.xml"))
+
+
+def add_kr6(
+    plant: MultibodyPlant,
+    X_WB: RigidTransform | None = None,
+    payload_kg: float = 0.0,
+) -> ModelInstanceIndex:
+    """Parses the KR6 (model instance "kr6"), welds ``base`` to the world at X_WB.
+
+    The payload (a point-like mass, 5 cm solid sphere) is welded to the tool at 5 cm
+    from the flange along the tool axis, so it loads the wrist like a heavier nozzle.
+    """
+    if payload_kg < 0.0:
+        raise ValueError(f"robot.payload_kg must be >= 0, got {payload_kg}")
+    X_WB = RigidTransform() if X_WB is None else X_WB
+    parser = Parser(plant)
+    add_package_paths(parser)
+    (instance,) = parser.AddModelsFromUrl(KR6_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", instance), X_WB)
+    if payload_kg > 0.0:
+        M = SpatialInertia(payload_kg, np.zeros(3), UnitInertia.SolidSphere(0.05))
+        body = plant.AddRigidBody("payload", instance, M)
+        plant.WeldFrames(
+            plant.GetFrameByName("tool", instance),
+            body.body_frame(),
+            RigidTransform([0.0, 0.0, 0.05]),
+        )
+    return instance
+
+
+def add_floor(
+    plant: MultibodyPlant,
+    texture_path: str | Path | None = None,
+    size_m: float = 8.0,
+    thickness_m: float = 0.02,
+) -> GeometryId:
+    """Registers a floor visual: a thin box whose top face is the world's z = 0 plane.
+
+    With ``texture_path`` (PNG), the perception (camera) properties carry it as
+    ``phong/diffuse_map``; Meshcat (illustration) shows plain grey either way.
+    The texture is stretched once over the top face (pydrake cannot set the Vector2d
+    ``phong/diffuse_scale``), so tile it in the image itself.
+    """
+    instance = GeometryInstance(
+        RigidTransform([0.0, 0.0, -0.5 * thickness_m]),
+        Box(size_m, size_m, thickness_m),
+        "floor_visual",
+    )
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse", FLOOR_RGBA)
+    instance.set_illustration_properties(illustration)
+    perception = PerceptionProperties()
+    perception.AddProperty("label", "id", RenderLabel(int(plant.world_body().index())))
+    if texture_path is None:
+        perception.AddProperty("phong", "diffuse", FLOOR_RGBA)
+    else:
+        perception.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
+        perception.AddProperty("phong", "diffuse_map", str(texture_path))
+    instance.set_perception_properties(perception)
+    return plant.RegisterVisualGeometry(plant.world_body(), instance)

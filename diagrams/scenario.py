@@ -1,0 +1,223 @@
+"""The typed scenario: everything one experiment needs, loaded from YAML (DESIGN.md §4.8).
+
+Each section is the config dataclass of the system it configures (they live beside the
+systems in ``systems/``); this module composes them, loads YAML with
+``pydrake.common.yaml.yaml_load_typed`` the way Drake's hardware_sim example does, and
+turns every problem into a `ScenarioError` that names the offending field.
+"""
+
+import copy
+import dataclasses
+import difflib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from systems.camera import CameraConfig
+from systems.feedforward import FeedforwardConfig
+from systems.industrial_controller import IndustrialControllerConfig
+from systems.path_planner import PlannerConfig
+from systems.pd_servo import PdServoConfig
+from systems.rates import RatesConfig
+from systems.reference_path import ReferencePathConfig
+from systems.vision import VisionConfig
+from systems.workpiece import WorkpieceConfig
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+
+# The planner/controller combinations of the paper's Table 2 (DESIGN.md §4.7).
+METHODS = ("no-sensor", "pd-servo", "predictive", "predictive-ff")
+# Camera-and-vision slot: the rendered pipeline or the fast geometric line sensor.
+SENSORS = ("rendered", "geometric")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run, with the field that is wrong."""
+
+
+@dataclass
+class RobotConfig:
+    """Where the KR6 stands and what it carries."""
+
+    base_xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    payload_kg: float = 0.0
+
+    def X_WB(self) -> RigidTransform:
+        return RigidTransform(RollPitchYaw(np.radians(self.base_rpy_deg)), self.base_xyz)
+
+    def validate(self) -> None:
+        if len(self.base_xyz) != 3 or len(self.base_rpy_deg) != 3:
+            raise ScenarioError("robot.base_xyz and robot.base_rpy_deg need 3 entries each")
+        if not 0.0 <= self.payload_kg <= 10.0:
+            raise ScenarioError(f"robot.payload_kg must be in [0, 10], got {self.payload_kg}")
+
+
+@dataclass
+class VisualizationConfig:
+    """Meshcat: live view, paths drawn as lines, a standalone HTML recording."""
+
+    meshcat: bool = True
+    record_html: bool = True
+    # Publish period of the visualizer (s); the recording keeps every frame.
+    publish_period_s: float = 0.04
+    show_camera_frustum: bool = True
+
+    def validate(self) -> None:
+        if not self.publish_period_s > 0:
+            raise ScenarioError(
+                f"visualization.publish_period_s must be positive, got {self.publish_period_s}"
+            )
+
+
+@dataclass
+class SimulationConfig:
+    """How long to run and with which seed."""
+
+    # None runs the whole reference path (with its smooth start and stop).
+    duration_s: float | None = None
+    seed: int = 0
+    # Seconds trimmed from each end of the constant-speed part before metrics.
+    metrics_margin_s: float = 0.2
+    # The run stops (the planner having faded back to the reference) when no valid line
+    # was seen for this long during the motion.
+    line_lost_timeout_s: float = 0.5
+
+    def validate(self) -> None:
+        if self.duration_s is not None and not self.duration_s > 0:
+            raise ScenarioError(f"simulation.duration_s must be positive, got {self.duration_s}")
+        if not self.line_lost_timeout_s > 0:
+            raise ScenarioError(
+                f"simulation.line_lost_timeout_s must be positive, got {self.line_lost_timeout_s}"
+            )
+        if self.metrics_margin_s < 0:
+            raise ScenarioError(
+                f"simulation.metrics_margin_s must be >= 0, got {self.metrics_margin_s}"
+            )
+
+
+@dataclass
+class Scenario:
+    """One experiment: robot, camera, workpiece, path, planner, controller, duration."""
+
+    name: str = "unnamed"
+    description: str = ""
+    method: str = "predictive-ff"
+    sensor: str = "rendered"
+    rates: RatesConfig = field(default_factory=RatesConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    industrial_controller: IndustrialControllerConfig = field(
+        default_factory=IndustrialControllerConfig
+    )
+    reference_path: ReferencePathConfig = field(default_factory=ReferencePathConfig)
+    workpiece: WorkpieceConfig = field(default_factory=WorkpieceConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    vision: VisionConfig = field(default_factory=VisionConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    pd_servo: PdServoConfig = field(default_factory=PdServoConfig)
+    feedforward: FeedforwardConfig = field(default_factory=FeedforwardConfig)
+    visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+
+    def validate(self) -> None:
+        if self.method not in METHODS:
+            raise ScenarioError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.sensor not in SENSORS:
+            raise ScenarioError(f"sensor must be one of {SENSORS}, got {self.sensor!r}")
+        for f in dataclasses.fields(self):
+            section = getattr(self, f.name)
+            validate = getattr(section, "validate", None)
+            if validate is None:
+                continue
+            try:
+                validate()
+            except ScenarioError:
+                raise
+            except ValueError as e:
+                message = str(e)
+                if not message.startswith(f.name):
+                    message = f"{f.name}: {message}"
+                raise ScenarioError(message) from e
+
+
+def _type_hints(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _dataclass_of(annotation):
+    """The dataclass inside an annotation such as ``Foo``, ``Foo | None``, or None."""
+    if dataclasses.is_dataclass(annotation):
+        return annotation
+    for arg in typing.get_args(annotation):
+        if dataclasses.is_dataclass(arg):
+            return arg
+    return None
+
+
+def check_fields(data: dict, schema, prefix: str = "") -> None:
+    """Raise ScenarioError for the first key of ``data`` that ``schema`` does not have."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario section {prefix.rstrip('.') or '<top>'} must be a mapping")
+    hints = _type_hints(schema)
+    names = [f.name for f in dataclasses.fields(schema)]
+    for key, value in data.items():
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f" (did you mean '{prefix}{close[0]}'?)" if close else ""
+            raise ScenarioError(f"unknown scenario field '{prefix}{key}'{hint}")
+        nested = _dataclass_of(hints[key])
+        if nested is not None and isinstance(value, dict):
+            check_fields(value, nested, prefix=f"{prefix}{key}.")
+
+
+def _apply_overrides(data: dict, overrides: dict | None) -> dict:
+    for dotted, value in (overrides or {}).items():
+        node = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"override '{dotted}': '{part}' is not a section")
+        node[parts[-1]] = value
+    return data
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path to a YAML file, or the name of one of the scenarios shipped in the repo."""
+    path = Path(name_or_path)
+    if path.exists():
+        return path
+    shipped = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if shipped.exists():
+        return shipped
+    known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml")))
+    raise ScenarioError(f"no scenario file '{name_or_path}' (shipped scenarios: {known})")
+
+
+def load_scenario(name_or_path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Load, check field names, apply dotted ``overrides`` and validate every section."""
+    path = resolve_scenario_path(name_or_path)
+    data = yaml.safe_load(path.read_text()) or {}
+    return scenario_from_dict(data, overrides, source=str(path))
+
+
+def scenario_from_dict(data: dict, overrides: dict | None = None, source: str = "") -> Scenario:
+    data = _apply_overrides(copy.deepcopy(data), overrides)
+    check_fields(data, Scenario)
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
+    except (RuntimeError, ValueError, TypeError) as e:
+        where = f" in {source}" if source else ""
+        raise ScenarioError(f"scenario{where} does not match the schema: {e}") from e
+    scenario.validate()
+    return scenario
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """YAML text of a scenario (for the output folder, so every run can be repeated)."""
+    return yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False)

@@ -1,0 +1,19 @@
+# Paper §5, first experiment, Table 1 left: a bent tube lying flat on the floor, one
+# boundary line evaluated, horizontal corrections only (z_d = 0), 0.7 m/s.
+name: tube_one_line
+description: bent tube lying flat, one boundary line, horizontal corrections (Table 1)
+method: predictive-ff
+sensor: rendered
+reference_path:
+  speed_m_s: 0.7
+workpiece:
+  kind: tube
+  lines: [left]
+  # The actual tube lies shifted, turned and bent against the nominal one.
+  offset_xy: [0.01, -0.008]
+  rotation_deg: 1.5
+  bend_amplitudes_m: [0.02, 0.01]
+  bend_harmonics: [1.5, 3.0]
+  bend_phases_deg: [225.0, 90.0]
+planner:
+  evaluate_vertical: false

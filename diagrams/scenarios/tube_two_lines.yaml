@@ -1,0 +1,22 @@
+# Paper §5, first experiment, Table 1 right: the bent tube in a non-planar layout (parts
+# raised), both boundary lines evaluated: horizontal and vertical corrections, 0.7 m/s.
+name: tube_two_lines
+description: bent tube in a non-planar layout, two boundary lines, spatial corrections (Table 1)
+method: predictive-ff
+sensor: rendered
+reference_path:
+  speed_m_s: 0.7
+workpiece:
+  kind: tube
+  lines: [left, right]
+  offset_xy: [0.01, -0.008]
+  rotation_deg: 1.5
+  bend_amplitudes_m: [0.02, 0.01]
+  bend_harmonics: [1.5, 3.0]
+  bend_phases_deg: [225.0, 90.0]
+  # Raised parts: up to 30 mm above the floor.
+  height_amplitude_m: 0.03
+  height_harmonic: 1.5
+  height_phase_deg: 225.0
+planner:
+  evaluate_vertical: true

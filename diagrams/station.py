@@ -1,0 +1,111 @@
+"""The KR6 station: plant, scene graph, workpiece, industrial controller, camera.
+
+Like the manipulation course's ``MakeHardwareStation``: a Diagram with named,
+exported ports, built from the scenario. Everything that is the "hardware" of the
+paper lives here; the sensor processing, planner and feedforward that the paper
+contributes are composed around it by `diagrams.builder`.
+
+Exported ports:
+- input ``q_c``: the commanded joint positions at the 83 Hz sensor interface;
+- output ``state``: the KR6's joint positions and velocities (q_a, v_a);
+- output ``color_image``: the rendered camera image (only when the camera is added);
+- output ``query_object``: for visualizers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from diagrams.robot import add_kr6
+from diagrams.scenario import Scenario
+from systems.camera import add_camera
+from systems.industrial_controller import IndustrialController
+from systems.workpiece import Workpiece, register_textured_floor, register_workpiece
+
+
+@dataclass
+class Station:
+    """The station diagram and handles to its parts (for loggers, metrics, notebooks)."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    kr6: ModelInstanceIndex
+    controller: IndustrialController
+    has_camera: bool
+
+    def set_initial_positions(self, root_context, q0) -> None:
+        """Put the arm at ``q0`` at rest (before `Simulator.Initialize`, which latches it)."""
+        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.plant.SetPositions(plant_context, self.kr6, q0)
+        self.plant.SetVelocities(plant_context, self.kr6, [0.0] * len(q0))
+
+
+def make_station(
+    scenario: Scenario,
+    workpiece: Workpiece | None = None,
+    with_camera: bool = True,
+    meshcat: Meshcat | None = None,
+    asset_dir: Path | None = None,
+) -> Station:
+    """Build the station diagram for ``scenario``.
+
+    ``workpiece`` (the true one, from `systems.workpiece.build_workpiece`) is added as
+    geometry that the camera sees; ``asset_dir`` receives its generated mesh.
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.rates.plant_time_step_s)
+    plant.set_name("plant")
+    kr6 = add_kr6(plant, X_WB=scenario.robot.X_WB(), payload_kg=scenario.robot.payload_kg)
+    # The structured floor: no artificial background (paper §5).
+    register_textured_floor(plant, None if asset_dir is None else asset_dir / "floor")
+    if workpiece is not None:
+        register_workpiece(plant, workpiece, asset_dir)
+    plant.Finalize()
+
+    controller = builder.AddSystem(
+        IndustrialController(
+            plant,
+            kr6,
+            scenario.industrial_controller,
+            interface_period_s=scenario.rates.interface_period_s,
+        )
+    )
+    controller.set_name("industrial_controller")
+    builder.Connect(plant.get_state_output_port(kr6), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("torque"), plant.get_actuation_input_port(kr6))
+    builder.ExportInput(controller.GetInputPort("q_c"), "q_c")
+    builder.ExportOutput(plant.get_state_output_port(kr6), "state")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+
+    if with_camera:
+        sensor = add_camera(builder, plant, scene_graph, scenario.camera)
+        builder.ExportOutput(sensor.color_image_output_port(), "color_image")
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder,
+            scene_graph,
+            meshcat,
+            MeshcatVisualizerParams(
+                role=Role.kIllustration,
+                publish_period=scenario.visualization.publish_period_s,
+            ),
+        )
+
+    diagram = builder.Build()
+    diagram.set_name("kr6_station")
+    return Station(
+        diagram=diagram,
+        plant=plant,
+        scene_graph=scene_graph,
+        kr6=kr6,
+        controller=controller,
+        has_camera=with_camera,
+    )

@@ -1,0 +1,152 @@
+"""The paper's Tables 1 and 2: which runs make them, the paper's values, and formatting."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a table: a scenario run with a method, and the paper's values."""
+
+    title: str
+    scenario: str
+    method: str
+    paper: dict  # metric key -> (mean, max) or None
+
+
+# Rows: (label, metric path in metrics.json, statistic).
+ROWS = (
+    ("mean pixel error (px)", ("pixel_error_px",), "mean"),
+    ("max. pixel error (px)", ("pixel_error_px",), "max"),
+    ("mean hor. path error (mm)", ("path_error_mm", "horizontal"), "mean"),
+    ("max. hor. path error (mm)", ("path_error_mm", "horizontal"), "max"),
+    ("mean vert. path error (mm)", ("path_error_mm", "vertical"), "mean"),
+    ("max. vert. path error (mm)", ("path_error_mm", "vertical"), "max"),
+)
+
+# Table 1: bent tube at 0.7 m/s; Table 2: cable at 0.7 m/s (paper §5).
+TABLE_1 = (
+    Column(
+        "1 line",
+        "tube_one_line",
+        "predictive-ff",
+        {
+            "pixel_error_px": (1.2, 2.9),
+            "path_error_mm.horizontal": (0.3, 1.0),
+            "path_error_mm.vertical": None,
+        },
+    ),
+    Column(
+        "2 lines",
+        "tube_two_lines",
+        "predictive-ff",
+        {
+            "pixel_error_px": (1.4, 4.4),
+            "path_error_mm.horizontal": (0.3, 1.0),
+            "path_error_mm.vertical": (0.9, 2.4),
+        },
+    ),
+)
+TABLE_2 = (
+    Column(
+        "no sensor",
+        "cable",
+        "no-sensor",
+        {
+            "pixel_error_px": None,
+            "path_error_mm.horizontal": (95.0, 157.0),
+            "path_error_mm.vertical": None,
+        },
+    ),
+    Column(
+        "PD visual servoing",
+        "cable",
+        "pd-servo",
+        {
+            "pixel_error_px": (35.0, 63.0),
+            "path_error_mm.horizontal": (9.7, 19.9),
+            "path_error_mm.vertical": None,
+        },
+    ),
+    Column(
+        "predictive, no feedforward",
+        "cable",
+        "predictive",
+        {
+            "pixel_error_px": (1.9, 4.7),
+            "path_error_mm.horizontal": (0.8, 2.4),
+            "path_error_mm.vertical": None,
+        },
+    ),
+    Column(
+        "predictive + feedforward",
+        "cable",
+        "predictive-ff",
+        {
+            "pixel_error_px": (1.3, 3.6),
+            "path_error_mm.horizontal": (0.6, 1.5),
+            "path_error_mm.vertical": None,
+        },
+    ),
+)
+TABLES = {"Table 1 (bent tube, 0.7 m/s)": TABLE_1, "Table 2 (cable, 0.7 m/s)": TABLE_2}
+
+
+def metric_value(metrics: dict, path: tuple[str, ...], stat: str):
+    node = metrics
+    for key in path:
+        node = node.get(key) if isinstance(node, dict) else None
+    return node.get(stat) if isinstance(node, dict) else None
+
+
+def paper_value(column: Column, path: tuple[str, ...], stat: str):
+    pair = column.paper.get(".".join(path))
+    if pair is None:
+        return None
+    return pair[0] if stat == "mean" else pair[1]
+
+
+def _fmt(value) -> str:
+    return "–" if value is None else f"{value:.2f}"
+
+
+def format_table(title: str, columns, results: dict) -> str:
+    """Markdown: each column shows 'simulated (paper)'. ``results``: column title -> metrics."""
+    header = "| " + " | ".join([title, *[c.title for c in columns]]) + " |"
+    lines = [header, "|" + "---|" * (len(columns) + 1)]
+    for label, path, stat in ROWS:
+        cells = []
+        for c in columns:
+            sim = metric_value(results.get(c.title, {}), path, stat)
+            paper = paper_value(c, path, stat)
+            if sim is None and paper is None:
+                cells.append("–")
+            else:
+                cells.append(f"{_fmt(sim)} ({_fmt(paper)})")
+        lines.append("| " + " | ".join([label, *cells]) + " |")
+    return "\n".join(lines)
+
+
+def write_tables(tables: dict, out_dir: Path) -> dict:
+    """``tables``: title -> (columns, results). Writes tables.md and tables.json."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = ["Simulated value (paper's value in brackets).", ""]
+    data = {}
+    for title, (columns, results) in tables.items():
+        md += [f"### {title}", "", format_table(title.split(" (")[0], columns, results), ""]
+        data[title] = {
+            c.title: {
+                "scenario": c.scenario,
+                "method": c.method,
+                "paper": c.paper,
+                "simulated": results.get(c.title),
+            }
+            for c in columns
+        }
+    (out_dir / "tables.md").write_text("\n".join(md))
+    (out_dir / "tables.json").write_text(json.dumps(data, indent=2))
+    return {"markdown": out_dir / "tables.md", "json": out_dir / "tables.json"}

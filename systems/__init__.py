@@ -1,0 +1,1 @@
+"""tiltrack's LeafSystems, each a thin adapter over pure functions in the same module."""

@@ -1,0 +1,440 @@
+"""A geometric line sensor: the camera and vision without rendering (issue 3, item 5).
+
+It projects the TRUE line points of the workpiece (the tube's silhouette seen from the
+camera, the cable's top) through the same mount, intrinsics and TRUE lens distortion as the
+rendered camera, takes the crossings with the same image rows and windows the vision system
+would search, adds pixel noise of the level the edge detector would have, and then runs the
+vision system's own rectification (IDENTIFIED model), eq. (5) fit and validity rules. Same
+output port and value type as `VisionSystem`; for fast studies and tests, beside the rendered
+pipeline, never instead of it.
+"""
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from systems.camera_model import CameraModel
+from systems.interfaces import NUM_JOINTS, LineMeasurement, empty_measurement
+from systems.rates import RatesConfig
+from systems.vision import (
+    DesiredLinesFn,
+    EdgeHit,
+    FrameResult,
+    VisionConfig,
+    Window,
+    _period_of,
+    camera_pose_at_stamp,
+    expected_lines_px,
+    observation_from_hits,
+    resolve_setup,
+    search_rows,
+)
+
+# p_WCam (camera position in W) -> TRUE line points in W, Nx3 (NaN rows allowed: gaps); or a
+# pair of such polylines, the two edges of a stripe, whose image midpoint is the line.
+LineSource = Callable[[np.ndarray], np.ndarray | tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class GeometricSensorConfig:
+    """Noise and timing of the geometric sensor (the edge search itself is `VisionConfig`)."""
+
+    # Standard deviation of the horizontal position of each line point, pixels. To match a
+    # camera's image noise use `edge_position_noise_px`.
+    point_noise_px: float = 0.0
+    # Standard deviation of the exposure stamp against the true instant, seconds.
+    exposure_jitter_s: float = 0.0
+    seed: int = 0
+
+    def validate(self, prefix: str = "geometric_sensor") -> None:
+        if not 0.0 <= self.point_noise_px <= 20.0:
+            raise ValueError(
+                f"{prefix}.point_noise_px must be in [0, 20], got {self.point_noise_px}"
+            )
+        if not 0.0 <= self.exposure_jitter_s <= 0.01:
+            raise ValueError(
+                f"{prefix}.exposure_jitter_s must be in [0, 0.01], got {self.exposure_jitter_s}"
+            )
+
+
+def edge_position_noise_px(
+    image_noise_sigma: float,
+    contrast: float,
+    config: VisionConfig | None = None,
+    kind: str = "either",
+    trials: int = 400,
+) -> float:
+    """Standard deviation (px) of a line point found by the vision's row search when the image
+    has white noise of `image_noise_sigma` gray levels and the line `contrast` gray levels.
+
+    Measured by running `search_row_edges` itself on `trials` noisy synthetic rows (fixed
+    seed, so deterministic): Canny's closed form sigma_n / h * sqrt(3 sqrt(pi) s / 4)
+    underestimates the discrete estimator by about 1.5x. Use it for `point_noise_px`.
+    """
+    from systems.vision import search_row_edges
+
+    config = config or VisionConfig()
+    if image_noise_sigma <= 0.0:
+        return 0.0
+    if contrast <= 0.0:
+        return np.inf
+    rng = np.random.default_rng(12345)
+    x = np.arange(120, dtype=float)
+    errors = []
+    for _ in range(trials):
+        edge = 60.0 + rng.uniform(-0.5, 0.5)
+        if kind.endswith("stripe"):
+            sign = 1.0 if kind == "light_stripe" else -1.0
+            width = 12.0
+            profile = np.clip(x + 0.5 - (edge - 0.5 * width), 0, 1) - np.clip(
+                x + 0.5 - (edge + 0.5 * width), 0, 1
+            )
+            row = 128.0 + sign * contrast * (profile - 0.5)
+        else:
+            row = 128.0 + contrast * (np.clip(x + 0.5 - edge, 0, 1) - 0.5)
+        row = np.clip(np.round(row + rng.normal(0.0, image_noise_sigma, len(x))), 0, 255)
+        hit = search_row_edges(row, edge - 25.0, edge + 25.0, kind, config, edge)
+        if hit.found:
+            errors.append(hit.u - edge)
+    return float(np.std(errors)) if len(errors) > trials // 2 else np.inf
+
+
+def _row_crossings(uv: np.ndarray, row: float) -> np.ndarray:
+    """All columns where a pixel polyline (NaN rows = gaps) crosses an image row."""
+    u, v = uv[:, 0], uv[:, 1]
+    ok = np.isfinite(v[:-1]) & np.isfinite(v[1:]) & (v[:-1] != v[1:])
+    with np.errstate(invalid="ignore"):
+        cross = ok & ((v[:-1] - row) * (v[1:] - row) <= 0.0)
+    j = np.flatnonzero(cross)
+    s = (row - v[j]) / (v[j + 1] - v[j])
+    return u[j] + s * (u[j + 1] - u[j])
+
+
+def project_line(points_W: np.ndarray, X_WC: RigidTransform, model: CameraModel) -> np.ndarray:
+    """TRUE line points -> distorted pixels (Nx2) with `model`; NaN behind the camera or gaps."""
+    p_W = np.asarray(points_W, dtype=float).reshape(-1, 3)
+    finite = np.all(np.isfinite(p_W), axis=1)
+    out = np.full((len(p_W), 2), np.nan)
+    if not np.any(finite):
+        return out
+    p_C = X_WC.inverse().multiply(p_W[finite].T).T
+    uv, in_front = model.project(p_C)
+    uv[~in_front] = np.nan
+    out[finite] = uv
+    return out
+
+
+def sense_lines(
+    lines_W: Sequence[np.ndarray | tuple[np.ndarray, np.ndarray]],
+    X_WC_true: RigidTransform,
+    true_model: CameraModel,
+    identified_model: CameraModel,
+    config: VisionConfig,
+    expected_px: Sequence[np.ndarray | None],
+    point_noise_px: float = 0.0,
+    rng: np.random.Generator | None = None,
+    tool_mask: np.ndarray | None = None,
+) -> FrameResult:
+    """The geometric counterpart of `vision.process_image` (pure).
+
+    Per line and search row: the crossing of the projected true line nearest the window's
+    centre, if it lies where the edge search could find it (inside the image and the window,
+    not beside the tool), plus noise; then the vision's own rectification and fit.
+    """
+    from systems.vision import columns_at_rows
+
+    rows = search_rows(true_model.height, config)
+    width = true_model.width
+    hw = config.window_half_width_px
+    margin = int(np.ceil(config.tool_margin_px))
+    hits_all: list[tuple[EdgeHit, ...]] = []
+    windows: list[Window] = []
+    for i in range(len(config.line_kinds)):
+        line = lines_W[i] if i < len(lines_W) else None
+        if line is None:
+            edges = []
+        elif isinstance(line, tuple):
+            edges = [project_line(e, X_WC_true, true_model) for e in line]
+        else:
+            edges = [project_line(line, X_WC_true, true_model)]
+        cols = columns_at_rows(expected_px[i] if i < len(expected_px) else None, rows)
+        hits: list[EdgeHit] = []
+        for j, row in enumerate(rows):
+            c = cols[j]
+            if not np.isfinite(c):
+                hits.append(EdgeHit(np.nan, reason="no expected position"))
+                continue
+            if c + hw < 0 or c - hw > width - 1:
+                hits.append(EdgeHit(np.nan, reason="out of image"))
+                continue
+            windows.append(Window(line=i, row=int(row), u_lo=c - hw, u_hi=c + hw))
+            lo, hi = max(c - hw, 2.0), min(c + hw, width - 3.0)
+            if hi - lo < 4:
+                hits.append(EdgeHit(np.nan, reason="out of image"))
+                continue
+            if tool_mask is not None:
+                seg = tool_mask[int(row), int(np.ceil(lo)) : int(np.floor(hi)) + 1]
+                if np.count_nonzero(seg) > 0.5 * len(seg):
+                    hits.append(EdgeHit(np.nan, reason="hidden by tool"))
+                    continue
+            # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
+            first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
+            found = []
+            for uv in edges:
+                crossings = _row_crossings(uv, float(row))
+                crossings = crossings[(crossings >= first) & (crossings <= last)]
+                if len(crossings):
+                    found.append(float(crossings[np.argmin(np.abs(crossings - c))]))
+            if not edges or len(found) < len(edges):
+                hits.append(EdgeHit(np.nan, reason="low contrast"))
+                continue
+            u = float(np.mean(found))
+            if tool_mask is not None:
+                k = round(u)
+                near = tool_mask[int(row), max(0, k - margin) : min(width, k + margin + 1)]
+                if np.any(near):
+                    hits.append(EdgeHit(np.nan, reason="hidden by tool"))
+                    continue
+            if point_noise_px > 0.0 and rng is not None:
+                u += float(rng.normal(0.0, point_noise_px))
+            hits.append(EdgeHit(u, contrast=np.inf))
+        hits_all.append(tuple(hits))
+    lines = tuple(observation_from_hits(h, rows, identified_model, config) for h in hits_all)
+    return FrameResult(lines=lines, windows=tuple(windows), hits=tuple(hits_all))
+
+
+def line_sources_from_workpiece(workpiece) -> list[LineSource]:
+    """One `LineSource` per evaluated line of a `systems.workpiece.Workpiece`, in its order.
+
+    Tube boundaries: the workpiece's silhouette lines. The cable ("centre"): the pair of its
+    silhouette lines, because a stripe's centre in the image is the midpoint of its two edges
+    (about the projected axis), not the image of the cable's top.
+    """
+    from systems.workpiece import silhouette_points, tangents
+
+    def source(name: str) -> LineSource:
+        if name != "centre":
+            return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
+        guide = workpiece.guide_W
+        t = tangents(guide)
+
+        def stripe(p_WCam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return (
+                silhouette_points(guide, t, workpiece.radius, p_WCam, "left"),
+                silhouette_points(guide, t, workpiece.radius, p_WCam, "right"),
+            )
+
+        return stripe
+
+    return [source(name) for name in workpiece.line_names]
+
+
+def default_sensor_config(
+    camera, workpiece, vision: VisionConfig, seed: int = 0
+) -> GeometricSensorConfig:
+    """Noise and jitter equivalent to the rendered camera of `camera` (CameraConfig).
+
+    The line's contrast is estimated from the workpiece's and the floor's grey (shading
+    makes the rendered contrast somewhat lower, so this errs on the small-noise side).
+    """
+    from systems.vision import FLOOR_GREY
+
+    kind = vision.line_kinds[0] if vision.line_kinds else "either"
+    contrast = 255.0 * abs(float(np.mean(workpiece.config.rgba[:3])) - FLOOR_GREY)
+    return GeometricSensorConfig(
+        point_noise_px=min(
+            edge_position_noise_px(camera.noise_sigma, contrast, vision, kind), 20.0
+        ),
+        exposure_jitter_s=camera.exposure_jitter_s,
+        seed=seed,
+    )
+
+
+class GeometricLineSensor(LeafSystem):
+    """Geometric camera + vision: in "state" (q, v), out "line_measurement" (LineMeasurement).
+
+    At every camera sampling instant t_k (period grid + `camera_offset_s`) it takes the TRUE
+    camera pose from the state, senses the lines (`sense_lines`) and keeps the result as
+    pending; `vision.latency_s` later it publishes it, as `VisionSystem` does. The reported
+    stamp carries the configured jitter and X_WC is computed at the stamp (q + v · jitter),
+    as a controller reading its joints at a wrong instant would.
+
+    The scenario objects (`camera`: CameraConfig, `reference_path`, `workpiece`, `X_WB`)
+    give the defaults: the true model (camera.true_model()), line kinds, FK + mount, desired
+    lines, tool mask (as `VisionSystem`), the line sources (the workpiece's true lines) and the
+    noise (`default_sensor_config`). Each can be given explicitly instead.
+    """
+
+    def __init__(
+        self,
+        vision: VisionConfig,
+        identified_model: CameraModel,
+        camera=None,
+        reference_path=None,
+        workpiece=None,
+        X_WB: RigidTransform | None = None,
+        camera_period_s: float | RatesConfig = 0.02,
+        seed: int = 0,
+        *,
+        sensor: GeometricSensorConfig | None = None,
+        true_model: CameraModel | None = None,
+        line_sources: Sequence[LineSource] | None = None,
+        camera_pose_from_q: Callable[[np.ndarray], RigidTransform] | None = None,
+        desired_lines: DesiredLinesFn | None = None,
+        tool_mask: np.ndarray | str | None = "auto",
+        camera_offset_s: float = 0.0,
+        num_positions: int = NUM_JOINTS,
+    ):
+        super().__init__()
+        setup = resolve_setup(
+            vision,
+            identified_model,
+            camera,
+            reference_path,
+            workpiece,
+            X_WB,
+            camera_pose_from_q,
+            desired_lines,
+            tool_mask,
+        )
+        vision = setup.config
+        if sensor is None:
+            sensor = (
+                default_sensor_config(camera, workpiece, vision, seed)
+                if camera is not None and workpiece is not None
+                else GeometricSensorConfig(seed=seed)
+            )
+        sensor.validate()
+        if true_model is None:
+            if camera is None:
+                raise ValueError("need true_model or a camera config")
+            true_model = camera.true_model()
+        if line_sources is None:
+            if workpiece is None:
+                raise ValueError("need line_sources or a workpiece")
+            line_sources = line_sources_from_workpiece(workpiece)
+        self._period = _period_of(camera_period_s)
+        if not vision.latency_s < self._period:
+            raise ValueError(
+                f"vision.latency_s must be < rates.camera_period_s = {self._period}, "
+                f"got {vision.latency_s}"
+            )
+        if len(line_sources) != len(vision.line_kinds):
+            raise ValueError(
+                f"vision.line_kinds has {len(vision.line_kinds)} entries but "
+                f"{len(line_sources)} line sources were given"
+            )
+        self._vision = vision
+        self._sensor = sensor
+        self._true = true_model
+        self._identified = identified_model
+        self._pose_fn = setup.camera_pose_from_q
+        self._sources = list(line_sources)
+        self._offset = camera_offset_s
+        self._desired = setup.desired_lines
+        self._tool_mask = setup.tool_mask
+        self._nq = num_positions
+        self._state_port = self.DeclareVectorInputPort("state", BasicVector(2 * num_positions))
+        self._published = self.DeclareAbstractState(AbstractValue.Make(empty_measurement()))
+        self._pending = self.DeclareAbstractState(AbstractValue.Make(empty_measurement()))
+        if vision.latency_s > 0.0:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self._period, camera_offset_s, self._capture
+            )
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self._period, camera_offset_s + vision.latency_s, self._publish
+            )
+        else:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                self._period, camera_offset_s, self._capture_and_publish
+            )
+        self.DeclareAbstractOutputPort(
+            "line_measurement",
+            lambda: AbstractValue.Make(empty_measurement()),
+            self._output,
+            prerequisites_of_calc={self.abstract_state_ticket(self._published)},
+        )
+
+    @property
+    def config(self) -> VisionConfig:
+        return self._vision
+
+    @property
+    def sensor_config(self) -> GeometricSensorConfig:
+        return self._sensor
+
+    @property
+    def tool_mask(self) -> np.ndarray | None:
+        return self._tool_mask
+
+    def measure(self, t: float, x: np.ndarray, previous: LineMeasurement | None) -> LineMeasurement:
+        """Pure step: the measurement of an exposure at true time t with plant state x."""
+        return self.sense(t, x, previous)[0]
+
+    def sense(
+        self, t: float, x: np.ndarray, previous: LineMeasurement | None
+    ) -> tuple[LineMeasurement, FrameResult]:
+        x = np.asarray(x, dtype=float)
+        q, v = x[: self._nq], x[self._nq : 2 * self._nq]
+        k = round((t - self._offset) / self._period)
+        rng = np.random.default_rng([self._sensor.seed, max(k, 0)])
+        jitter = (
+            float(rng.normal(0.0, self._sensor.exposure_jitter_s))
+            if self._sensor.exposure_jitter_s > 0.0
+            else 0.0
+        )
+        stamp = t + jitter
+        X_WC_true = self._pose_fn(q)
+        X_WC, q_stamp = camera_pose_at_stamp(self._pose_fn, q, v, jitter)
+        expected = expected_lines_px(
+            stamp,
+            previous,
+            self._desired,
+            self._identified,
+            len(self._vision.line_kinds),
+            self._vision.prediction_max_age_s,
+        )
+        p_WCam = X_WC_true.translation()
+        lines_W = [src(p_WCam) for src in self._sources]
+        frame = sense_lines(
+            lines_W,
+            X_WC_true,
+            self._true,
+            self._identified,
+            self._vision,
+            expected,
+            self._sensor.point_noise_px,
+            rng,
+            self._tool_mask,
+        )
+        measurement = LineMeasurement(
+            exposure_time=stamp, X_WC=X_WC, q_a=q_stamp, lines=frame.lines, sequence=k
+        )
+        return measurement, frame
+
+    def _compute(self, context) -> LineMeasurement:
+        previous = context.get_abstract_state(self._pending).get_value()
+        x = self._state_port.Eval(context)
+        return self.measure(context.get_time(), x, previous)
+
+    def _capture(self, context, state) -> EventStatus:
+        state.get_mutable_abstract_state(self._pending).set_value(self._compute(context))
+        return EventStatus.Succeeded()
+
+    def _publish(self, context, state) -> EventStatus:
+        pending = context.get_abstract_state(self._pending).get_value()
+        state.get_mutable_abstract_state(self._published).set_value(pending)
+        return EventStatus.Succeeded()
+
+    def _capture_and_publish(self, context, state) -> EventStatus:
+        m = self._compute(context)
+        state.get_mutable_abstract_state(self._pending).set_value(m)
+        state.get_mutable_abstract_state(self._published).set_value(m)
+        return EventStatus.Succeeded()
+
+    def _output(self, context, output) -> None:
+        output.set_value(context.get_abstract_state(self._published).get_value())

@@ -1,0 +1,101 @@
+"""Value types that travel on abstract-valued ports between the subsystems.
+
+Every camera/vision alternative produces a `LineMeasurement` on an output port
+named ``line_measurement``; every planner consumes it there. Keeping the type in
+one place is what makes the slots of DESIGN.md §2 swappable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+# Number of robot joints (A1 .. A6).
+NUM_JOINTS = 6
+
+
+@dataclass(frozen=True)
+class LinePolynomial:
+    """One image line as eq. (5): xi = f(eta), in normalized (rectified) coordinates.
+
+    ``coefficients`` are numpy.polyval order (highest power first). The fit is only
+    valid for eta in [eta_min, eta_max]; evaluating outside it is extrapolation.
+    """
+
+    coefficients: np.ndarray
+    eta_min: float
+    eta_max: float
+
+    def xi(self, eta):
+        return np.polyval(self.coefficients, eta)
+
+    def dxi_deta(self, eta):
+        return np.polyval(np.polyder(self.coefficients), eta)
+
+    def covers(self, eta, margin: float = 0.0) -> bool:
+        return self.eta_min - margin <= eta <= self.eta_max + margin
+
+
+@dataclass(frozen=True)
+class LineObservation:
+    """What the vision system found of one line in one image."""
+
+    valid: bool
+    polynomial: LinePolynomial | None = None
+    # Detected edge points: raw pixel (u, v) and rectified normalized (xi, eta), Nx2 each.
+    points_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    points_normalized: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class LineMeasurement:
+    """The output of a vision system for one image (DESIGN.md §4.4).
+
+    ``exposure_time`` is the time stamp the system believes (it carries the
+    configured jitter against the true instant). ``X_WC`` is the camera pose at that
+    stamp computed from the measured joint positions ``q_a``: paper's T_c.
+    """
+
+    exposure_time: float
+    X_WC: RigidTransform
+    q_a: np.ndarray
+    lines: tuple[LineObservation, ...]
+    sequence: int = 0
+
+    @property
+    def any_valid(self) -> bool:
+        return any(line.valid for line in self.lines)
+
+    @property
+    def all_valid(self) -> bool:
+        return bool(self.lines) and all(line.valid for line in self.lines)
+
+
+def empty_measurement() -> LineMeasurement:
+    """The value on a ``line_measurement`` port before the first image: nothing seen."""
+    return LineMeasurement(
+        exposure_time=-np.inf,
+        X_WC=RigidTransform(),
+        q_a=np.zeros(NUM_JOINTS),
+        lines=(),
+        sequence=-1,
+    )
+
+
+@dataclass(frozen=True)
+class StampedImage:
+    """A camera frame as the vision system receives it (after lens and noise).
+
+    ``exposure_time`` is the stamp (true instant + jitter); ``q_a`` and ``v_a`` are the
+    measured joint positions and velocities at the true instant, so that a consumer
+    can extrapolate the pose to the stamp as a real system with a wrong stamp would.
+    """
+
+    exposure_time: float
+    rgb: np.ndarray  # HxWx3 uint8
+    q_a: np.ndarray
+    v_a: np.ndarray
+    sequence: int = 0

@@ -1,0 +1,486 @@
+"""The predictive path planner (paper §4, DESIGN.md §4.5) and the no-sensor baseline.
+
+At every interface step k the planner produces the desired joint positions of the
+steps k .. k + n_d. For each reference pose X_WR(t_k + i T) the camera pose at the
+exposure of the newest valid measurement gives X_RC = X_WR⁻¹ · X_WC, from which
+`planner_math` solves the correction (x_d, z_d), eq. (5)-(13). Only a few horizon steps
+are solved; the corrections are fitted with polynomials in time (the paper's trick) and
+read out for all steps. X_WD = X_WR · Trans(x_d, 0, z_d), q_d by the IK seeded with the
+previous step.
+
+Timing: the outputs at any time t in [t_k, t_(k+1)) belong to step k = floor(t / T). A
+consumer that samples them in its own periodic update at t_k therefore gets step k's
+plan (computed from the measurement that is on the input at t_k), not the previous one.
+
+Missing, invalid and stale measurements (documented behaviour, never a jump):
+
+- before the first valid measurement the correction is zero (the reference path);
+- a measurement that is invalid (lines not found, a failed solve, a correction beyond
+  ``max_correction_m``) is ignored: the last good correction polynomial stays in use
+  (it is a function of absolute time, so it keeps predicting ahead; outside the times
+  it was fitted on it continues along its end tangent);
+- once the newest good exposure is older than ``max_measurement_age_s`` the correction
+  fades linearly to zero over ``fade_time_s`` (while it is fresh, the whole horizon is
+  the line's prediction: newer images will come before the far steps are reached);
+- the output correction is rate-limited: ``transition_rate_m_s`` while acquiring
+  (first measurement, or after a fade) and while fading, ``max_correction_rate_m_s``
+  while tracking. Between steps it changes by at most rate · T.
+"""
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from systems.interfaces import NUM_JOINTS, LineMeasurement, empty_measurement
+from systems.planner_math import (
+    CorrectionPolynomials,
+    CorrectionResult,
+    SolverOptions,
+    fit_correction_polynomials,
+    horizon_sample_indices,
+    solve_one_line,
+    solve_two_lines,
+)
+
+IkFunction = Callable[[RigidTransform, np.ndarray], np.ndarray]
+
+
+@dataclass
+class PlannerConfig:
+    """Parameters of the predictive planner that do not depend on the workpiece."""
+
+    # Future steps of the predictive interface (paper: ~20, twice the robot's time constant).
+    n_d: int = 20
+    # Horizon steps solved per measurement (evenly spread, both ends); the last visible
+    # step is then located by bisection. The rest is read off the polynomials.
+    horizon_samples: int = 6
+    correction_poly_degree: int = 3
+    # Two lines: x_d and z_d, eq. (5), (8), (11), (13). One line: x_d with z_d = 0.
+    evaluate_vertical: bool = False
+    # A good measurement older than this (exposure to step) starts the fade.
+    max_measurement_age_s: float = 0.1
+    fade_time_s: float = 0.5
+    # A solved correction beyond this (either component) is rejected as implausible.
+    max_correction_m: float = 0.25
+    # Rate limits of the output correction: tracking, and acquiring / fading (0.08 m/s is
+    # < 1 mm per 12 ms step).
+    max_correction_rate_m_s: float = 0.5
+    transition_rate_m_s: float = 0.08
+    # How far (normalized units) a solution's eta may lie outside the polynomial's range.
+    eta_margin: float = 0.04
+    max_newton_iterations: int = 10
+
+    def validate(self) -> None:
+        p = "planner"
+        if not 0 <= self.n_d <= 200:
+            raise ValueError(f"{p}.n_d must be in [0, 200], got {self.n_d}")
+        if not 1 <= self.horizon_samples <= self.n_d + 1:
+            raise ValueError(
+                f"{p}.horizon_samples must be in [1, n_d + 1 = {self.n_d + 1}], "
+                f"got {self.horizon_samples}"
+            )
+        if not 0 <= self.correction_poly_degree <= 8:
+            raise ValueError(
+                f"{p}.correction_poly_degree must be in [0, 8], got {self.correction_poly_degree}"
+            )
+        for name in ("max_measurement_age_s", "fade_time_s", "max_correction_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{p}.{name} must be positive, got {getattr(self, name)}")
+        for name in ("max_correction_rate_m_s", "transition_rate_m_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{p}.{name} must be positive, got {getattr(self, name)}")
+        if self.transition_rate_m_s > self.max_correction_rate_m_s:
+            raise ValueError(
+                f"{p}.transition_rate_m_s must not exceed max_correction_rate_m_s, got "
+                f"{self.transition_rate_m_s} > {self.max_correction_rate_m_s}"
+            )
+        if not 0 <= self.eta_margin <= 1:
+            raise ValueError(f"{p}.eta_margin must be in [0, 1], got {self.eta_margin}")
+        if not 1 <= self.max_newton_iterations <= 100:
+            raise ValueError(
+                f"{p}.max_newton_iterations must be in [1, 100], got {self.max_newton_iterations}"
+            )
+
+    def solver_options(self) -> SolverOptions:
+        return SolverOptions(max_iterations=self.max_newton_iterations, eta_margin=self.eta_margin)
+
+
+# Status of a plan (what the correction comes from).
+REFERENCE = "reference"  # no good measurement (yet, or faded out): zero correction
+TRACKING = "tracking"  # the newest good measurement is fresh
+FADING = "fading"  # stale: fading to the reference path
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The planner's state after step ``step``: its outputs and its memory."""
+
+    step: int
+    times: np.ndarray  # (n_d + 1,)
+    corrections: np.ndarray  # (n_d + 1, 2): x_d, z_d after rate limiting
+    q_d: np.ndarray  # (n_d + 1, 6)
+    X_WD: RigidTransform  # of the current step
+    polynomials: CorrectionPolynomials | None = None
+    exposure_time: float = -math.inf  # of the measurement behind ``polynomials``
+    last_sequence: int = -1  # newest measurement looked at (good or not)
+    caught_up: bool = False
+    status: str = REFERENCE
+    last_failure: str = ""
+    rejected: int = 0  # measurements that gave no correction
+    ik_failures: int = 0
+
+
+def default_ik(X_FT: RigidTransform) -> IkFunction:
+    """The KR6's closed-form IK (systems.kinematics) with the tool X_FT."""
+    from systems import kinematics
+
+    return lambda X_BT, q_seed: kinematics.solve_ik(X_BT, q_seed, X_FT)
+
+
+def _ik_errors():
+    from systems import kinematics
+
+    return (kinematics.IkError,)
+
+
+def rate_limit_chain(start: np.ndarray, targets: np.ndarray, max_step: float) -> np.ndarray:
+    """out[i] = out[i-1] + clip(targets[i] - out[i-1], ±max_step), out[-1] = start."""
+    out = np.empty_like(targets)
+    prev = np.asarray(start, dtype=float)
+    for i, target in enumerate(targets):
+        prev = prev + np.clip(target - prev, -max_step, max_step)
+        out[i] = prev
+    return out
+
+
+class _HorizonPlanner(LeafSystem):
+    """Shared machinery: the plan cache, the periodic update and the three outputs."""
+
+    def __init__(
+        self,
+        n_d: int,
+        reference_path,
+        X_WB: RigidTransform,
+        X_FT: RigidTransform,
+        interface_period_s: float,
+        q_initial,
+        ik: IkFunction | None,
+    ):
+        super().__init__()
+        if not interface_period_s > 0:
+            raise ValueError(f"interface_period_s must be positive, got {interface_period_s}")
+        self._n_d = int(n_d)
+        self._path = reference_path
+        self._X_BW = X_WB.inverse()
+        self._T = float(interface_period_s)
+        self._q_initial = np.asarray(q_initial, dtype=float).reshape(NUM_JOINTS)
+        self._ik = ik if ik is not None else default_ik(X_FT)
+        self._ik_error_types = (ValueError, *_ik_errors())
+        self.DeclareAbstractInputPort("line_measurement", AbstractValue.Make(empty_measurement()))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(self._initial_state()))
+        self._plan_cache = self.DeclareCacheEntry(
+            "plan",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(self._initial_state()), calc=self._calc_cache
+            ),
+        )
+        ticket = {self._plan_cache.ticket()}
+        self.DeclareVectorOutputPort(
+            "q_d_horizon",
+            BasicVector(NUM_JOINTS * (self._n_d + 1)),
+            lambda c, out: out.SetFromVector(self.plan(c).q_d.ravel()),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareAbstractOutputPort(
+            "X_WD",
+            lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, out: out.set_value(self.plan(c).X_WD),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "correction",
+            BasicVector(2),
+            lambda c, out: out.SetFromVector(self._current_correction(self.plan(c))),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._T, 0.0, self._update)
+
+    @property
+    def n_d(self) -> int:
+        return self._n_d
+
+    @property
+    def interface_period_s(self) -> float:
+        return self._T
+
+    def _initial_state(self):
+        n = self._n_d + 1
+        return Plan(
+            step=-1,
+            times=np.zeros(n),
+            corrections=np.zeros((n, 2)),
+            q_d=np.tile(self._q_initial, (n, 1)),
+            X_WD=RigidTransform(),
+        )
+
+    def _current_correction(self, plan) -> np.ndarray:
+        return plan.corrections[0]
+
+    def step_index(self, t: float) -> int:
+        return math.floor(t / self._T + 1e-6)
+
+    def plan(self, context):
+        """The plan of the step that contains the context's time (cached)."""
+        return self._plan_cache.Eval(context)
+
+    def stored_plan(self, context):
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _calc_cache(self, context, value) -> None:
+        state = self.stored_plan(context)
+        k = self.step_index(context.get_time())
+        value.set_value(state if state.step == k else self._compute(context, state, k))
+
+    def _update(self, context, state) -> None:
+        state.get_mutable_abstract_state(self._state_index).set_value(self.plan(context))
+
+    def _compute(self, context, state, k: int):
+        raise NotImplementedError
+
+    def _joint_horizon(self, times, corrections, state, k):
+        """X_WD = X_WR · Trans(x_d, 0, z_d) and q_d by the IK, each step seeded by the last."""
+        if state.step == k - 1 and state.step >= 0:
+            seed = state.q_d[min(1, self._n_d)]
+        else:
+            seed = state.q_d[0]
+        q = np.empty((len(times), NUM_JOINTS))
+        failures = 0
+        X_WD0 = None
+        for i, (t, c) in enumerate(zip(times, corrections, strict=True)):
+            X_WD = self._path.pose(t) @ RigidTransform([c[0], 0.0, c[1]])
+            if i == 0:
+                X_WD0 = X_WD
+            try:
+                seed = np.asarray(self._ik(self._X_BW @ X_WD, seed), dtype=float)
+            except self._ik_error_types:
+                failures += 1  # hold the previous joint positions
+            q[i] = seed
+        return q, X_WD0, failures
+
+
+class PathPlanner(_HorizonPlanner):
+    """The paper's predictive planner (§4): q_d(k) .. q_d(k + n_d) from line measurements.
+
+    ``nominal_lines`` are (x_n, z_n) per line in the reference frame, p_RN = (x_n, 0, z_n),
+    in the order of the measurement's ``lines``. ``ik(X_BT, q_seed) -> q`` defaults to the
+    KR6's closed-form IK with the tool ``X_FT``.
+    """
+
+    def __init__(
+        self,
+        config: PlannerConfig,
+        reference_path,
+        nominal_lines: Sequence[Sequence[float]],
+        X_WB: RigidTransform,
+        X_FT: RigidTransform,
+        interface_period_s: float,
+        q_initial,
+        ik: IkFunction | None = None,
+    ):
+        config.validate()
+        self._config = config
+        self._nominal = [np.array([float(x), 0.0, float(z)]) for x, z in nominal_lines]
+        if not self._nominal:
+            raise ValueError("PathPlanner needs at least one nominal line")
+        if config.evaluate_vertical and len(self._nominal) < 2:
+            raise ValueError("planner.evaluate_vertical needs two nominal lines")
+        self._options = config.solver_options()
+        super().__init__(config.n_d, reference_path, X_WB, X_FT, interface_period_s, q_initial, ik)
+
+    @property
+    def config(self) -> PlannerConfig:
+        return self._config
+
+    # -- corrections from one measurement -------------------------------------------------
+
+    def solve(self, measurement: LineMeasurement, X_WR: RigidTransform) -> CorrectionResult | str:
+        """The correction of one reference pose from one measurement, or why there is none."""
+        lines = measurement.lines
+        X_RC = X_WR.inverse() @ measurement.X_WC
+        if self._config.evaluate_vertical:
+            if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
+                return "two-line mode needs both lines valid"
+            return solve_two_lines(
+                X_RC, lines[0].polynomial, lines[1].polynomial, *self._nominal[:2], self._options
+            )
+        for line, p_RN in zip(lines, self._nominal, strict=False):
+            if line.valid and line.polynomial is not None:
+                return solve_one_line(X_RC, line.polynomial, p_RN, self._options)
+        return "no valid line"
+
+    def corrections_from(
+        self, measurement: LineMeasurement, times: np.ndarray
+    ) -> CorrectionPolynomials | str:
+        """The paper's horizon trick: solve a few steps, fit polynomials in time."""
+        cache: dict[int, np.ndarray | str] = {}
+        limit = self._config.max_correction_m
+
+        def solve_at(i: int):
+            if i not in cache:
+                r = self.solve(measurement, self._path.pose(times[i]))
+                if isinstance(r, str):
+                    cache[i] = r
+                elif not r.ok:
+                    cache[i] = r.reason
+                elif max(abs(r.x_d), abs(r.z_d)) > limit:
+                    cache[i] = f"correction ({r.x_d:.3f}, {r.z_d:.3f}) m beyond max_correction_m"
+                else:
+                    cache[i] = r.correction
+            return cache[i]
+
+        samples = horizon_sample_indices(self._n_d, self._config.horizon_samples)
+        ok = [i for i in samples if not isinstance(solve_at(i), str)]
+        if not ok:
+            return str(solve_at(samples[0]))
+
+        def bisect(good: int, fail: int) -> None:
+            while abs(fail - good) > 1:
+                mid = (good + fail) // 2
+                if isinstance(solve_at(mid), str):
+                    fail = mid
+                else:
+                    good = mid
+
+        # The visible part of the horizon ends between an ok sample and a failed one.
+        after = [i for i in samples if i > ok[-1]]
+        if after:
+            bisect(ok[-1], after[0])
+        before = [i for i in samples if i < ok[0]]
+        if before:
+            bisect(ok[0], before[-1])
+        good_steps = sorted(i for i, v in cache.items() if not isinstance(v, str))
+        return fit_correction_polynomials(
+            times[good_steps],
+            np.array([cache[i] for i in good_steps]),
+            self._config.correction_poly_degree,
+        )
+
+    def corrections_every_step(self, measurement: LineMeasurement, times: np.ndarray):
+        """Solve every horizon step (for comparison with the polynomial representation)."""
+        out = np.full((len(times), 2), np.nan)
+        for i, t in enumerate(times):
+            r = self.solve(measurement, self._path.pose(t))
+            if not isinstance(r, str) and r.ok:
+                out[i] = r.correction
+        return out
+
+    # -- one step -------------------------------------------------------------------------
+
+    def fade_weights(self, times: np.ndarray, exposure_time: float) -> np.ndarray:
+        """1 while the measurement is fresh, then linearly down to 0 over fade_time_s."""
+        t_stale = exposure_time + self._config.max_measurement_age_s
+        return np.clip(1.0 - (times - t_stale) / self._config.fade_time_s, 0.0, 1.0)
+
+    def _compute(self, context, state: Plan, k: int) -> Plan:
+        cfg = self._config
+        times = (k + np.arange(self._n_d + 1)) * self._T
+        measurement = self.get_input_port(0).Eval(context)
+        polynomials, exposure = state.polynomials, state.exposure_time
+        last_failure, rejected = state.last_failure, state.rejected
+        if measurement.sequence != state.last_sequence and measurement.sequence >= 0:
+            if measurement.exposure_time > times[0] - cfg.max_measurement_age_s:
+                result = self.corrections_from(measurement, times)
+            else:
+                result = "measurement older than max_measurement_age_s"
+            if isinstance(result, str):
+                last_failure, rejected = result, rejected + 1
+            else:
+                polynomials, exposure = result, measurement.exposure_time
+        if polynomials is None:
+            target, status = np.zeros((len(times), 2)), REFERENCE
+        else:
+            fresh = times[0] <= exposure + cfg.max_measurement_age_s
+            # While fresh the whole horizon is predicted from the line (new images will
+            # come); once stale, the horizon shows the fade that is then under way.
+            w = np.ones(len(times)) if fresh else self.fade_weights(times, exposure)
+            target = w[:, None] * polynomials.evaluate(times)
+            status = TRACKING if fresh else FADING
+            if not np.any(w > 0):
+                polynomials, status = None, REFERENCE
+        target = np.clip(target, -cfg.max_correction_m, cfg.max_correction_m)
+        caught_up = state.caught_up and status == TRACKING
+        rate = cfg.max_correction_rate_m_s if caught_up else cfg.transition_rate_m_s
+        start = state.corrections[0] if state.step >= 0 else np.zeros(2)
+        corrections = rate_limit_chain(start, target, rate * self._T)
+        if status == TRACKING and not caught_up:
+            caught_up = bool(np.max(np.abs(corrections[0] - target[0])) < 1e-12)
+        q_d, X_WD, ik_failures = self._joint_horizon(times, corrections, state, k)
+        return Plan(
+            step=k,
+            times=times,
+            corrections=corrections,
+            q_d=q_d,
+            X_WD=X_WD,
+            polynomials=polynomials,
+            exposure_time=exposure,
+            last_sequence=measurement.sequence,
+            caught_up=caught_up,
+            status=status,
+            last_failure=last_failure,
+            rejected=rejected,
+            ik_failures=state.ik_failures + ik_failures,
+        )
+
+
+class NoSensorPlanner(_HorizonPlanner):
+    """Baseline: the reference path only (DESIGN.md §4.7). Same ports as PathPlanner.
+
+    ``n_d`` is the horizon length or a PlannerConfig (its n_d is used); the input
+    "line_measurement" exists for the slot and is never read.
+    """
+
+    def __init__(
+        self,
+        n_d: int | PlannerConfig,
+        reference_path,
+        X_WB: RigidTransform,
+        X_FT: RigidTransform,
+        interface_period_s: float,
+        q_initial,
+        ik: IkFunction | None = None,
+    ):
+        if isinstance(n_d, PlannerConfig):
+            n_d.validate()
+            n_d = n_d.n_d
+        super().__init__(n_d, reference_path, X_WB, X_FT, interface_period_s, q_initial, ik)
+
+    def _compute(self, context, state: Plan, k: int) -> Plan:
+        times = (k + np.arange(self._n_d + 1)) * self._T
+        corrections = np.zeros((len(times), 2))
+        q_d, X_WD, ik_failures = self._joint_horizon(times, corrections, state, k)
+        return Plan(
+            step=k,
+            times=times,
+            corrections=corrections,
+            q_d=q_d,
+            X_WD=X_WD,
+            ik_failures=state.ik_failures + ik_failures,
+        )
+
+
+__all__ = [
+    "FADING",
+    "REFERENCE",
+    "TRACKING",
+    "NoSensorPlanner",
+    "PathPlanner",
+    "Plan",
+    "PlannerConfig",
+    "default_ik",
+    "rate_limit_chain",
+]

@@ -1,0 +1,358 @@
+"""Geometric line sensor (issue 3, item 5) and the rendered pipeline against the truth.
+
+- synthetic scenes (tests/synthetic_scene.py): geometric sensor = exact projection, agrees
+  with the vision on analytic images;
+- rendered scenes (Drake RenderEngineVtk through the camera teammate's lens warp, the KR6 on
+  the reference path, the tube and the cable of systems/workpiece.py): vision points vs the
+  true projected silhouette, and vision vs geometric sensor on the same pose.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from synthetic_scene import FloorBand, render, tilted_camera_pose, true_line_px, true_model
+
+from systems.geometric_sensor import (
+    GeometricLineSensor,
+    GeometricSensorConfig,
+    _row_crossings,
+    edge_position_noise_px,
+    line_sources_from_workpiece,
+    project_line,
+    sense_lines,
+)
+from systems.interfaces import StampedImage
+from systems.rates import RatesConfig
+from systems.vision import VisionConfig, VisionSystem, columns_at_rows, process_image
+
+MODEL = true_model()
+X_WC = tilted_camera_pose()
+BAND = FloorBand()
+TWO = VisionConfig(line_kinds=["either", "either"])
+
+
+def _band_lines(band: FloorBand = BAND) -> list[np.ndarray]:
+    return [band.line_points_W(n) for n in band.line_names()]
+
+
+def _poly_diff_px(a, b, model=MODEL) -> float:
+    """Max horizontal distance (px, via fx) of two line polynomials over their common range."""
+    lo = max(a.eta_min, b.eta_min)
+    hi = min(a.eta_max, b.eta_max)
+    eta = np.linspace(lo, hi, 50)
+    return float(np.max(np.abs(a.xi(eta) - b.xi(eta))) * model.fx)
+
+
+def test_config_validation():
+    GeometricSensorConfig().validate()
+    with pytest.raises(ValueError, match=r"geometric_sensor\.point_noise_px"):
+        GeometricSensorConfig(point_noise_px=-1.0).validate()
+    with pytest.raises(ValueError, match=r"geometric_sensor\.exposure_jitter_s"):
+        GeometricSensorConfig(exposure_jitter_s=0.5).validate()
+
+
+def test_noiseless_geometric_points_are_the_true_projection():
+    lines = _band_lines()
+    truths = [true_line_px(MODEL, X_WC, p) for p in lines]
+    frame = sense_lines(lines, X_WC, MODEL, MODEL, TWO, truths)
+    for line, truth in zip(frame.lines, truths, strict=True):
+        assert line.valid
+        err = line.points_px[:, 0] - columns_at_rows(truth, line.points_px[:, 1])
+        assert np.max(np.abs(err)) < 1e-9
+
+
+def test_geometric_agrees_with_vision_on_synthetic_images():
+    """Same scene and pose: polynomials agree to 0.5 px (here: analytic renderer)."""
+    worst = 0.0
+    for dx, yaw_y in ((0.0, 0.0), (0.01, 0.05), (-0.015, -0.08)):
+        X = RigidTransform([dx, yaw_y, 0.0]) @ X_WC
+        lines = _band_lines()
+        expected = [true_line_px(MODEL, X, p) + np.array([6.0, 0.0]) for p in lines]
+        vision = process_image(render(MODEL, X, BAND), MODEL, TWO, expected)
+        geometric = sense_lines(lines, X, MODEL, MODEL, TWO, expected)
+        for v, g in zip(vision.lines, geometric.lines, strict=True):
+            assert v.valid and g.valid
+            worst = max(worst, _poly_diff_px(v.polynomial, g.polynomial))
+    print(f"synthetic: geometric vs vision polynomials, max {worst:.3f} px")
+    assert worst < 0.5
+
+
+def test_invalid_when_out_of_view_or_hidden():
+    lines = _band_lines()
+    truths = [true_line_px(MODEL, X_WC, p) for p in lines]
+    far = [t + np.array([900.0, 0.0]) for t in truths]
+    frame = sense_lines(lines, X_WC, MODEL, MODEL, TWO, far)
+    assert not any(line.valid for line in frame.lines)
+    assert "out of image" in frame.lines[0].reason
+    # The line behind the camera: no crossing, nothing invented.
+    behind = [p * np.array([1.0, 1.0, 0.0]) + np.array([0.0, 0.0, 5.0]) for p in lines]
+    frame = sense_lines(behind, X_WC, MODEL, MODEL, TWO, truths)
+    assert not any(line.valid for line in frame.lines)
+    mask = np.zeros((MODEL.height, MODEL.width), dtype=bool)
+    mask[:, 300:460] = True
+    frame = sense_lines(lines, X_WC, MODEL, MODEL, TWO, truths, tool_mask=mask)
+    for line in frame.lines:
+        assert not line.valid and "hidden by tool" in line.reason
+
+
+def test_noise_level_matches_the_vision_estimator():
+    lines = _band_lines()
+    truths = [true_line_px(MODEL, X_WC, p) for p in lines]
+    sigma = edge_position_noise_px(6.0, 110.0, TWO)
+    rng = np.random.default_rng(3)
+    errs = []
+    for _ in range(40):
+        frame = sense_lines(lines, X_WC, MODEL, MODEL, TWO, truths, sigma, rng)
+        for line, truth in zip(frame.lines, truths, strict=True):
+            errs.extend(line.points_px[:, 0] - columns_at_rows(truth, line.points_px[:, 1]))
+    print(f"geometric point noise: std {np.std(errs):.3f} px for sigma {sigma:.3f} px")
+    assert abs(np.std(errs) - sigma) < 0.2 * sigma
+    assert edge_position_noise_px(6.0, 110.0, TWO, "light_stripe") < sigma
+
+
+def _pose_fn(q):
+    return RigidTransform([0.0, q[0], 0.0]) @ X_WC
+
+
+def test_system_latency_jitter_and_pose_at_stamp():
+    rates = RatesConfig()
+    lines = _band_lines()
+    truths = [true_line_px(MODEL, X_WC, p) for p in lines]
+    cfg = VisionConfig(line_kinds=["either", "either"], latency_s=0.015)
+    sensor = GeometricLineSensor(
+        cfg,
+        MODEL,
+        camera_period_s=rates,
+        sensor=GeometricSensorConfig(exposure_jitter_s=0.001, seed=4),
+        true_model=MODEL,
+        line_sources=[lambda p, pts=pts: pts for pts in lines],
+        camera_pose_from_q=_pose_fn,
+        desired_lines=lambda t: truths,
+        tool_mask=None,
+    )
+    context = sensor.CreateDefaultContext()
+    v = np.array([0.3, 0, 0, 0, 0, 0])
+    sensor.GetInputPort("state").FixValue(context, np.concatenate([np.zeros(6), v]))
+    simulator = Simulator(sensor, context)
+    simulator.AdvanceTo(0.0149)
+    assert sensor.GetOutputPort("line_measurement").Eval(context).sequence == -1
+    simulator.AdvanceTo(0.0151)
+    out = sensor.GetOutputPort("line_measurement").Eval(context)
+    assert out.sequence == 0 and out.all_valid
+    jitter = out.exposure_time - 0.0
+    assert 0.0 < abs(jitter) < 0.005
+    np.testing.assert_allclose(out.q_a, v * jitter, atol=1e-15)
+    np.testing.assert_allclose(out.X_WC.translation(), _pose_fn(v * jitter).translation())
+    simulator.AdvanceTo(0.0351)
+    out2 = sensor.GetOutputPort("line_measurement").Eval(context)
+    assert out2.sequence == 1 and abs(out2.exposure_time - 0.02) < 0.005
+    assert out2.exposure_time - 0.02 != jitter  # a fresh jitter per frame
+
+
+# ---------------------------------------------------------------------------------------------
+# Rendered images (Drake VTK + the camera's lens warp) of the real workpieces.
+
+
+class RenderedScene:
+    """KR6 + textured floor + workpiece + the tilted camera, rendered at reference poses."""
+
+    def __init__(self, kind: str):
+        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+        from pydrake.systems.framework import DiagramBuilder
+
+        from diagrams.robot import add_floor, add_kr6
+        from systems.camera import CameraConfig, LensWarp, add_camera
+        from systems.reference_path import ReferencePath, ReferencePathConfig
+        from systems.workpiece import (
+            FLOOR_TEXTURE_PNG,
+            WorkpieceConfig,
+            build_workpiece,
+            register_workpiece,
+        )
+
+        # 2x supersampling (pixel-area anti-aliasing) and a 48-sided tube mesh: with the
+        # defaults (1x, 20 sides) the rendered tube edges carry up to 0.33 px of aliasing and a
+        # 0.1 px bias of the polygonal silhouette (see the report of issue 3).
+        self.camera = CameraConfig(noise_sigma=0.0, exposure_jitter_s=0.0, supersample=2)
+        self.path = ReferencePath(ReferencePathConfig())
+        # A small deviation from the nominal: the desired lines put the windows near the line.
+        config = WorkpieceConfig(
+            kind=kind,
+            lines=["left", "right"] if kind == "tube" else ["centre"],
+            offset_xy=[0.004, -0.003],
+            bend_amplitudes_m=[0.004],
+            bend_harmonics=[3.0],
+            bend_phases_deg=[0.0],
+            mesh_sides=48,
+        )
+        self.workpiece = build_workpiece(config, self.path, self.camera.X_TC())
+        self.X_WB = RigidTransform()
+        builder = DiagramBuilder()
+        self.plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.001)
+        self.kr6 = add_kr6(self.plant, self.X_WB)
+        add_floor(self.plant, FLOOR_TEXTURE_PNG if FLOOR_TEXTURE_PNG.exists() else None)
+        register_workpiece(self.plant, self.workpiece)
+        self.plant.Finalize()
+        self.sensor = add_camera(builder, self.plant, scene_graph, self.camera)
+        self.warp = LensWarp.from_model(self.camera.true_model(), self.camera.supersample)
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.model = self.camera.true_model()  # no calibration file needed: see the report
+
+    def image(self, q: np.ndarray, noise_sigma: float = 0.0, seed: int = 0) -> np.ndarray:
+        from systems.camera import process_frame, sample_rng
+
+        self.plant.SetPositions(self.plant.GetMyMutableContextFromRoot(self.context), self.kr6, q)
+        rendered = self.sensor.color_image_output_port().Eval(
+            self.sensor.GetMyContextFromRoot(self.context)
+        )
+        return process_frame(rendered.data[:, :, :3], self.warp, noise_sigma, sample_rng(seed, 0))
+
+    def poses(self, n: int) -> list[tuple[float, np.ndarray]]:
+        t0, t1 = self.path.constant_speed_interval()
+        times = np.linspace(t0, t1, n)
+        return list(zip(times, self.path.joint_positions(times, self.X_WB, None), strict=True))
+
+
+@pytest.fixture(scope="module", params=["tube", "cable"])
+def scene(request):
+    return RenderedScene(request.param)
+
+
+def _true_columns(scene, X_WC_true, index, points_px):
+    """True image column of line `index` at each detected point's row (nearest crossing)."""
+    source = line_sources_from_workpiece(scene.workpiece)[index](X_WC_true.translation())
+    edges = source if isinstance(source, tuple) else (source,)
+    uvs = [project_line(e, X_WC_true, scene.model) for e in edges]
+    out = []
+    for u, v in points_px:
+        cols = []
+        for uv in uvs:
+            c = _row_crossings(uv, float(v))
+            cols.append(c[np.argmin(np.abs(c - u))])
+        out.append(np.mean(cols))
+    return np.asarray(out)
+
+
+def test_rendered_accuracy_and_agreement(scene):
+    """Issue 3 on rendered images without noise: points within 0.2 px (mean) of the true
+    projected line, polynomials within 0.3 px over the rows used; geometric sensor and vision
+    agree to 0.5 px on the same pose; with noise the errors are measured."""
+    from systems.vision import polynomial_to_pixels
+
+    vision = VisionSystem(
+        VisionConfig(), scene.model, scene.camera, scene.path, scene.workpiece, scene.X_WB
+    )
+    geometric = GeometricLineSensor(
+        VisionConfig(),
+        scene.model,
+        scene.camera,
+        scene.path,
+        scene.workpiece,
+        scene.X_WB,
+        sensor=GeometricSensorConfig(),
+    )
+    point_errs, poly_errs, agree, noisy = [], [], [], []
+    for t, q in scene.poses(4):
+        X_WC_true = vision._pose_fn(q)
+        step = vision.step(StampedImage(t, scene.image(q), q, np.zeros(6)), None)
+        g, _ = geometric.sense(t, np.concatenate([q, np.zeros(6)]), None)
+        noisy_step = vision.step(StampedImage(t, scene.image(q, 4.0, 1), q, np.zeros(6)), None)
+        for i, line in enumerate(step.measurement.lines):
+            assert line.valid, (scene.workpiece.config.kind, t, line.reason)
+            truth = _true_columns(scene, X_WC_true, i, line.points_px)
+            point_errs.extend(line.points_px[:, 0] - truth)
+            rows = np.arange(line.points_px[0, 1], line.points_px[-1, 1] + 1, 8.0)
+            poly_px = polynomial_to_pixels(line.polynomial, scene.model)
+            pts = np.column_stack([columns_at_rows(poly_px, rows), rows])
+            poly_errs.extend(pts[:, 0] - _true_columns(scene, X_WC_true, i, pts))
+            assert g.lines[i].valid, g.lines[i].reason
+            agree.append(_poly_diff_px(line.polynomial, g.lines[i].polynomial, scene.model))
+            nl = noisy_step.measurement.lines[i]
+            if nl.valid:
+                noisy.extend(nl.points_px[:, 0] - _true_columns(scene, X_WC_true, i, nl.points_px))
+    point_errs, poly_errs, noisy = map(np.asarray, (point_errs, poly_errs, noisy))
+    kind = scene.workpiece.config.kind
+    print(
+        f"\nrendered {kind}: points mean |err| {np.mean(np.abs(point_errs)):.3f} px "
+        f"(bias {np.mean(point_errs):+.3f}, max {np.max(np.abs(point_errs)):.3f}); "
+        f"polynomial max {np.max(np.abs(poly_errs)):.3f} px; geometric vs vision max "
+        f"{max(agree):.3f} px; noise 4 gray: mean |err| {np.mean(np.abs(noisy)):.3f} px, "
+        f"std {np.std(noisy):.3f} px over {len(noisy)} points"
+    )
+    assert np.mean(np.abs(point_errs)) < 0.2
+    assert np.max(np.abs(poly_errs)) < 0.3
+    assert max(agree) < 0.5
+    assert len(noisy) > 0.8 * len(point_errs) and np.mean(np.abs(noisy)) < 0.5
+
+
+def test_rendered_line_behind_tool_is_invalid(scene):
+    """A line expected where the tool's tip is seen: that row is 'hidden by tool', the rest
+    is plain floor, so the line is invalid and nothing is invented."""
+    vision = VisionSystem(
+        VisionConfig(), scene.model, scene.camera, scene.path, scene.workpiece, scene.X_WB
+    )
+    mask = vision.tool_mask
+    # The nozzle is in view beside the line (paper §1), but covers only a part of the image.
+    assert mask is not None and 0 < np.count_nonzero(mask) < 0.2 * mask.size
+    rows, cols = np.nonzero(mask)
+    u_tool = float(np.median(cols[rows == 144])) if np.any(rows == 144) else float(np.median(cols))
+    _t, q = scene.poses(1)[0]
+    rgb = scene.image(q)
+    expected = [np.array([[u_tool, 0.0], [u_tool, 287.0]])] * len(vision.config.line_kinds)
+    frame = process_image(rgb, scene.model, vision.config, expected, mask)
+    for line in frame.lines:
+        assert not line.valid
+        assert "hidden by tool" in line.reason, line.reason
+
+
+def test_vision_in_a_diagram_with_the_camera_sampler():
+    """CameraSampler -> VisionSystem -> "line_measurement" in one diagram: the measurement of
+    the exposure at t = 0 appears at t = latency, with the camera pose of that exposure."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from diagrams.robot import add_floor, add_kr6
+    from systems.camera import CameraSampler, add_camera
+    from systems.workpiece import register_workpiece
+
+    scene = RenderedScene("tube")
+    rates = RatesConfig()
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, rates.plant_time_step_s)
+    kr6 = add_kr6(plant, scene.X_WB)
+    add_floor(plant)
+    register_workpiece(plant, scene.workpiece)
+    plant.Finalize()
+    rgbd = add_camera(builder, plant, scene_graph, scene.camera)
+    sampler = builder.AddSystem(CameraSampler(scene.camera, rates.camera_period_s))
+    vision = builder.AddSystem(
+        VisionSystem(
+            VisionConfig(latency_s=0.015),
+            scene.model,
+            scene.camera,
+            scene.path,
+            scene.workpiece,
+            scene.X_WB,
+            rates.camera_period_s,
+        )
+    )
+    builder.Connect(rgbd.color_image_output_port(), sampler.GetInputPort("color_image"))
+    builder.Connect(plant.get_state_output_port(kr6), sampler.GetInputPort("state"))
+    builder.Connect(sampler.GetOutputPort("stamped_image"), vision.GetInputPort("stamped_image"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    q = scene.path.joint_positions([0.0], scene.X_WB, None)[0]  # the reference pose at t = 0
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), kr6, q)
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(0.0149)
+    port = vision.GetOutputPort("line_measurement")
+    assert port.Eval(vision.GetMyContextFromRoot(context)).sequence == -1
+    simulator.AdvanceTo(0.0151)
+    out = port.Eval(vision.GetMyContextFromRoot(context))
+    assert out.sequence == 0 and out.exposure_time == 0.0
+    assert out.all_valid, [line.reason for line in out.lines]
+    np.testing.assert_allclose(out.q_a, q, atol=1e-12)

@@ -1,0 +1,506 @@
+"""PathPlanner / NoSensorPlanner: horizon polynomials, closed loop with a perfect robot,
+missing / invalid / stale measurements (issue 4)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
+
+from systems import kinematics
+from systems.camera import CameraMountConfig
+from systems.interfaces import (
+    NUM_JOINTS,
+    LineMeasurement,
+    LineObservation,
+    LinePolynomial,
+    empty_measurement,
+)
+from systems.path_planner import (
+    FADING,
+    REFERENCE,
+    TRACKING,
+    NoSensorPlanner,
+    PathPlanner,
+    PlannerConfig,
+    rate_limit_chain,
+)
+from systems.rates import RatesConfig
+from systems.reference_path import ReferencePath, ReferencePathConfig, default_seed
+
+RATES = RatesConfig()
+T = RATES.interface_period_s
+X_WB = RigidTransform()
+X_TC = CameraMountConfig().X_TC()
+PATH = ReferencePath(ReferencePathConfig(arc_deg=180.0))
+CENTER = np.array([*PATH.config.center_xy])
+RADIUS = PATH.config.radius
+TCP_H = PATH.config.tcp_height
+PHI0 = math.radians(PATH.config.start_angle_deg)
+Q0 = kinematics.solve_ik(X_WB.inverse() @ PATH.pose(0.0), default_seed())
+ETA_MAX, XI_MAX = 0.31, 0.41  # 288 rows at fy = fx / 2, 45 deg horizontal
+
+
+def bend(phi, two_lines):
+    """The true correction (x_d, z_d) as a function of the path angle: displaced and bent."""
+    u = phi - PHI0
+    e_x = 0.03 + 0.015 * np.sin(3.0 * u)
+    e_z = (0.01 + 0.008 * np.sin(2.0 * u + 0.5)) if two_lines else 0.0 * u
+    return e_x, e_z
+
+
+def nominal_lines(two_lines):
+    return [(-0.0175, 0.2), (0.0175, 0.2)] if two_lines else [(0.0, 0.2)]
+
+
+def true_line_W(x_n, z_n, two_lines, phi=None):
+    """Line points in W: radius r - x_n - e_x (tcp x points to the centre), height h - z_n - e_z."""
+    if phi is None:
+        phi = PHI0 + np.linspace(-0.6, math.pi + 0.6, 3000)
+    e_x, e_z = bend(phi, two_lines)
+    rho = RADIUS - x_n - e_x
+    return np.column_stack(
+        [CENTER[0] + rho * np.cos(phi), CENTER[1] + rho * np.sin(phi), TCP_H - z_n - e_z]
+    )
+
+
+def exact_observation(points_W, X_WC, degree=12) -> LineObservation:
+    p_C = X_WC.inverse().multiply(points_W.T).T
+    z = p_C[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi, eta = p_C[:, 0] / z, p_C[:, 1] / z
+    keep = (z > 0.05) & (np.abs(eta) < ETA_MAX) & (np.abs(xi) < XI_MAX)
+    if np.count_nonzero(keep) < 20:
+        return LineObservation(valid=False, reason="not in view")
+    coeffs = np.polyfit(eta[keep], xi[keep], degree)
+    return LineObservation(
+        valid=True,
+        polynomial=LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max())),
+    )
+
+
+def measure(q, t, lines_W, sequence) -> LineMeasurement:
+    X_WC = X_WB @ kinematics.tcp_pose(q) @ X_TC
+    return LineMeasurement(
+        exposure_time=t,
+        X_WC=X_WC,
+        q_a=np.array(q),
+        lines=tuple(exact_observation(p, X_WC) for p in lines_W),
+        sequence=sequence,
+    )
+
+
+class ExactLineSensor(LeafSystem):
+    """Stand-in sensor: exact polynomials of the true lines at 50 Hz from q_a (no feedthrough).
+
+    ``schedule(t)`` -> "ok", "invalid" (lines reported not found), "drop" (no new
+    measurement), or a float: the exposure stamp is that much older (a late measurement).
+    """
+
+    def __init__(self, lines_W, schedule=lambda t: "ok"):
+        super().__init__()
+        self._lines = lines_W
+        self._schedule = schedule
+        self.DeclareVectorInputPort("q_a", NUM_JOINTS)
+        self._s = self.DeclareAbstractState(AbstractValue.Make(empty_measurement()))
+        self.DeclareAbstractOutputPort(
+            "line_measurement",
+            lambda: AbstractValue.Make(empty_measurement()),
+            lambda c, out: out.set_value(c.get_abstract_state(self._s).get_value()),
+            prerequisites_of_calc={self.abstract_state_ticket(self._s)},
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(RATES.camera_period_s, 0.0, self._update)
+
+    def _update(self, context, state):
+        t = context.get_time()
+        mode = self._schedule(t)
+        old = context.get_abstract_state(self._s).get_value()
+        if mode == "drop":
+            return
+        q = self.get_input_port(0).Eval(context)
+        m = measure(q, t, self._lines, old.sequence + 1)
+        if mode == "invalid":
+            m = replace(m, lines=tuple(LineObservation(valid=False) for _ in m.lines))
+        elif not isinstance(mode, str):
+            m = replace(m, exposure_time=t - float(mode))
+        state.get_mutable_abstract_state(self._s).set_value(m)
+
+
+def make_planner(two_lines, **overrides):
+    config = PlannerConfig(evaluate_vertical=two_lines, **overrides)
+    return PathPlanner(config, PATH, nominal_lines(two_lines), X_WB, kinematics.X_FT, T, Q0)
+
+
+def run_loop(two_lines, schedule=lambda t: "ok", t_end=None, planner=None):
+    """Planner + exact sensor + perfect robot (q_a = q_d(k)); per step: t, plan, tcp error."""
+    lines = [true_line_W(x, z, two_lines) for x, z in nominal_lines(two_lines)]
+    builder = DiagramBuilder()
+    planner = builder.AddSystem(planner or make_planner(two_lines))
+    sensor = builder.AddSystem(ExactLineSensor(lines, schedule))
+    select = np.hstack([np.eye(NUM_JOINTS), np.zeros((NUM_JOINTS, NUM_JOINTS * planner.n_d))])
+    robot = builder.AddSystem(MatrixGain(select))
+    builder.Connect(planner.GetOutputPort("q_d_horizon"), robot.get_input_port())
+    builder.Connect(robot.get_output_port(), sensor.get_input_port())
+    builder.Connect(
+        sensor.GetOutputPort("line_measurement"), planner.GetInputPort("line_measurement")
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = planner.GetMyContextFromRoot(simulator.get_mutable_context())
+    rows = []
+    t_end = PATH.duration if t_end is None else t_end
+    for k in range(int(t_end / T)):
+        simulator.AdvanceTo(k * T + 0.5 * T)
+        plan = planner.plan(context)
+        assert plan.step == k
+        X_WR = PATH.pose(k * T)
+        p_RA = X_WR.inverse() @ (X_WB @ kinematics.tcp_pose(plan.q_d[0])).translation()
+        phi = PATH.angle(k * T)
+        e_x, e_z = bend(phi, two_lines)
+        corr = planner.GetOutputPort("correction").Eval(context)
+        X_WD = RigidTransform(planner.GetOutputPort("X_WD").Eval(context))
+        rows.append(
+            dict(
+                t=k * T,
+                plan=plan,
+                corr=np.array(corr),
+                err=np.array([p_RA[0] - e_x, p_RA[1], p_RA[2] - e_z]),
+                true=np.array([e_x, e_z]),
+                X_WD=X_WD,
+                X_WR=X_WR,
+            )
+        )
+    return rows
+
+
+def constant_speed(rows, margin=0.3):
+    t0, t1 = PATH.constant_speed_interval()
+    return [r for r in rows if t0 + margin <= r["t"] <= t1]
+
+
+def max_step_jump(rows) -> float:
+    """Largest change of the correction between steps outside plain tracking.
+
+    (While tracking, the correction follows the bent line: up to 1.1 mm per step here.)
+    """
+    jumps = [
+        np.max(np.abs(b["corr"] - a["corr"]))
+        for a, b in itertools.pairwise(rows)
+        if not (a["plan"].status == TRACKING and b["plan"].status == TRACKING)
+        or not b["plan"].caught_up
+    ]
+    return float(max(jumps, default=0.0))
+
+
+def max_unplanned_jump(rows) -> float:
+    """Largest difference between a step's correction and what the step before planned."""
+    return float(
+        max(
+            np.max(np.abs(b["corr"] - a["plan"].corrections[1]))
+            for a, b in itertools.pairwise(rows)
+        )
+    )
+
+
+def test_config_validate_names_the_field():
+    PlannerConfig().validate()
+    with pytest.raises(ValueError, match=r"planner\.horizon_samples"):
+        PlannerConfig(n_d=4, horizon_samples=9).validate()
+    with pytest.raises(ValueError, match=r"planner\.transition_rate_m_s"):
+        PlannerConfig(transition_rate_m_s=1.0, max_correction_rate_m_s=0.5).validate()
+    with pytest.raises(ValueError, match=r"planner\.fade_time_s"):
+        PlannerConfig(fade_time_s=0.0).validate()
+
+
+def test_rate_limit_chain():
+    out = rate_limit_chain(np.zeros(2), np.tile([0.01, -0.002], (5, 1)), 0.003)
+    np.testing.assert_allclose(out[:, 0], [0.003, 0.006, 0.009, 0.01, 0.01])
+    np.testing.assert_allclose(out[:, 1], [-0.002] * 5)
+
+
+@pytest.mark.parametrize("two_lines", [False, True])
+def test_horizon_polynomials_match_solving_every_step(two_lines):
+    """The paper's trick (few solves + polynomials in time) vs solving all n_d + 1 steps.
+
+    Solves are exact inside the lines' fitted eta range; the margin beyond it (where the
+    line polynomials are extrapolated) is kept small here so that every solved step can
+    be held to 1e-6 m.
+    """
+    planner = make_planner(two_lines, eta_margin=0.02)
+    lines = [true_line_W(x, z, two_lines) for x, z in nominal_lines(two_lines)]
+    t0, t1 = PATH.constant_speed_interval()
+    worst, visible = 0.0, []
+    q = Q0
+    for j, t in enumerate(np.linspace(t0, t1 - 0.3, 25)):
+        # The robot where it should be (on the true line) at the exposure.
+        e = bend(PATH.angle(t), two_lines)
+        X_WD = PATH.pose(t) @ RigidTransform([e[0], 0.0, e[1]])
+        q = kinematics.solve_ik(X_WB.inverse() @ X_WD, q)
+        m = measure(q, t, lines, j)
+        times = t + 0.02 + np.arange(planner.n_d + 1) * T
+        poly = planner.corrections_from(m, times)
+        every = planner.corrections_every_step(m, times)
+        ok = np.all(np.isfinite(every), axis=1)
+        visible.append(int(np.count_nonzero(ok)))
+        # Exact corrections where solvable, and the polynomial's readout within 0.05 mm.
+        truth = np.column_stack(bend(PATH.angle(times), two_lines))
+        assert np.max(np.abs(every[ok] - truth[ok])) < 1e-6
+        worst = max(worst, float(np.max(np.abs(poly.evaluate(times[ok]) - every[ok]))))
+    print(
+        f"two_lines={two_lines}: max |poly - every step| = {worst * 1e3:.4f} mm, "
+        f"visible steps {min(visible)}..{max(visible)} of {planner.n_d + 1}"
+    )
+    assert worst < 0.05e-3
+    assert min(visible) >= 8
+
+
+@pytest.mark.parametrize("two_lines", [False, True])
+def test_closed_loop_perfect_robot_follows_bent_line(two_lines):
+    rows = run_loop(two_lines)
+    steady = constant_speed(rows)
+    err = np.array([r["err"] for r in steady])
+    print(
+        f"two_lines={two_lines}: max |err| x {np.max(np.abs(err[:, 0])) * 1e3:.4f} mm, "
+        f"z {np.max(np.abs(err[:, 2])) * 1e3:.4f} mm, jump {max_step_jump(rows) * 1e3:.3f} mm, "
+        f"unplanned {max_unplanned_jump(rows) * 1e3:.3f} mm"
+    )
+    assert np.max(np.abs(err[:, 0])) < 0.1e-3
+    assert np.max(np.abs(err[:, 2])) < 0.1e-3
+    assert np.max(np.abs(err[:, 1])) < 1e-6
+    assert all(r["plan"].status == TRACKING for r in steady)
+    # Acquisition at standstill: the first correction ramps in at < 1 mm per step.
+    assert max_step_jump(rows) < 1e-3
+    assert max_unplanned_jump(rows) < 1e-3
+    # X_WD is the reference shifted by the correction, and the correction is exact.
+    r = steady[10]
+    p = r["X_WR"].inverse() @ r["X_WD"].translation()
+    np.testing.assert_allclose(p, [r["corr"][0], 0.0, r["corr"][1]], atol=1e-12)
+    assert np.all(np.abs(np.array([s["corr"] - s["true"] for s in steady])) < 0.1e-3)
+    # The horizon is the plan: q_d(k+1) predicted at k is (nearly) q_d(k+1) at k+1.
+    q_pred = np.array([a["plan"].q_d[1] for a in steady[:-1]])
+    q_next = np.array([b["plan"].q_d[0] for b in steady[1:]])
+    assert np.max(np.abs(q_pred - q_next)) < 1e-3
+
+
+def test_before_first_measurement_is_reference_path():
+    rows = run_loop(False, schedule=lambda t: "invalid", t_end=0.5)
+    for r in rows:
+        assert r["plan"].status == REFERENCE
+        np.testing.assert_array_equal(r["corr"], [0.0, 0.0])
+        np.testing.assert_allclose(r["X_WD"].GetAsMatrix4(), r["X_WR"].GetAsMatrix4(), atol=1e-12)
+    assert rows[-1]["plan"].rejected > 0 and "no valid line" in rows[-1]["plan"].last_failure
+
+
+@pytest.mark.parametrize("mode", ["invalid", "drop"])
+def test_lost_line_holds_then_fades_then_reacquires(mode):
+    cfg = PlannerConfig()
+    t0, _ = PATH.constant_speed_interval()
+    lost = (t0 + 0.2, t0 + 0.2 + 1.0)
+
+    def schedule(t):
+        return mode if lost[0] <= t < lost[1] else "ok"
+
+    rows = run_loop(False, schedule, t_end=lost[1] + 1.0)
+    statuses = [r["plan"].status for r in rows]
+    print(
+        f"{mode}: jump {max_step_jump(rows) * 1e3:.3f} mm, "
+        f"unplanned {max_unplanned_jump(rows) * 1e3:.3f} mm"
+    )
+    assert max_step_jump(rows) < 1e-3
+    assert max_unplanned_jump(rows) < 1e-3
+    last_exposure = max(r["plan"].exposure_time for r in rows if r["t"] < lost[0])
+    t_stale = last_exposure + cfg.max_measurement_age_s
+    for r in rows:
+        if lost[0] <= r["t"] <= t_stale:  # held prediction: still on the line
+            assert r["plan"].status == TRACKING
+            assert np.max(np.abs(r["corr"] - r["true"])) < 1.0e-3
+        if t_stale + 0.02 < r["t"] < lost[1]:
+            assert r["plan"].status in (FADING, REFERENCE)
+    assert FADING in statuses and REFERENCE in statuses[statuses.index(FADING) :]
+    # Faded out completely before the line comes back.
+    # (The fade runs at most at transition_rate_m_s: ~0.6 s for the 45 mm here.)
+    faded = [r for r in rows if t_stale + cfg.fade_time_s + 0.15 < r["t"] < lost[1]]
+    assert faded and all(np.all(r["corr"] == 0.0) for r in faded)
+    # Back on the line within (offset / transition rate) + a little.
+    back = [r for r in rows if r["t"] > lost[1] + 0.8]
+    assert back and all(np.max(np.abs(r["err"][[0, 2]])) < 0.1e-3 for r in back)
+
+
+def test_stale_measurements_are_rejected():
+    """Measurements whose exposure is older than max_measurement_age_s never drive the path."""
+    rows = run_loop(False, schedule=lambda t: 0.3, t_end=0.6)
+    for r in rows:
+        np.testing.assert_array_equal(r["corr"], [0.0, 0.0])
+    assert "older" in rows[-1]["plan"].last_failure
+
+
+def test_no_sensor_planner_runs_the_reference_path():
+    builder = DiagramBuilder()
+    planner = builder.AddSystem(
+        NoSensorPlanner(PlannerConfig(), PATH, X_WB, kinematics.X_FT, T, Q0)
+    )
+    builder.ExportInput(planner.GetInputPort("line_measurement"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    diagram.get_input_port(0).FixValue(root, AbstractValue.Make(empty_measurement()))
+    context = planner.GetMyContextFromRoot(root)
+    for k in (0, 40, 120):
+        simulator.AdvanceTo(k * T + 0.001)
+        horizon = planner.GetOutputPort("q_d_horizon").Eval(context).reshape(21, NUM_JOINTS)
+        for i in (0, 7, 20):
+            X = X_WB @ kinematics.tcp_pose(horizon[i])
+            np.testing.assert_allclose(
+                X.GetAsMatrix4(), PATH.pose((k + i) * T).GetAsMatrix4(), atol=1e-9
+            )
+        np.testing.assert_array_equal(planner.GetOutputPort("correction").Eval(context), [0, 0])
+
+
+@pytest.mark.parametrize("two_lines", [False, True])
+def test_closed_loop_with_the_geometric_line_sensor(two_lines):
+    """The vision slot's geometric sensor (5 rows, degree-2 fit, exact calibration, no
+    noise) and a perfect robot following a displaced and bent tube. Error against the
+    metric's desired path (the true tube axis in y_R = 0 minus the nominal one).
+
+    One boundary line: within 0.1 mm. Two boundaries: a tube's silhouettes do not shift
+    rigidly with the tube (the tangent points turn with the viewing direction, ~r·dx/d =
+    0.3 mm here), which eq. (11), (13) assume; the vertical amplifies it (paper §5).
+    """
+    from systems.camera import CameraConfig
+    from systems.geometric_sensor import GeometricLineSensor, GeometricSensorConfig
+    from systems.vision import VisionConfig
+    from systems.workpiece import WorkpieceConfig, build_workpiece, intersect_with_reference_plane
+
+    camera = CameraConfig()
+    model = camera.true_model()
+    workpiece = build_workpiece(
+        WorkpieceConfig(
+            kind="tube",
+            lines=["left", "right"] if two_lines else ["right"],
+            height_amplitude_m=0.01 if two_lines else 0.0,
+            offset_xy=[0.006, -0.008],
+            bend_amplitudes_m=[0.006],
+            bend_harmonics=[3.0],
+            bend_phases_deg=[0.0],
+        ),
+        PATH,
+        camera.X_TC(),
+    )
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(
+        GeometricLineSensor(
+            VisionConfig(),
+            model,
+            camera,
+            PATH,
+            workpiece,
+            X_WB,
+            RATES.camera_period_s,
+            sensor=GeometricSensorConfig(),
+        )
+    )
+    nominal = [(line.x_n, line.z_n) for line in workpiece.lines]
+    config = PlannerConfig(evaluate_vertical=two_lines)
+    planner = builder.AddSystem(PathPlanner(config, PATH, nominal, X_WB, kinematics.X_FT, T, Q0))
+    select = np.zeros((2 * NUM_JOINTS, NUM_JOINTS * (planner.n_d + 1)))
+    select[:NUM_JOINTS, :NUM_JOINTS] = np.eye(NUM_JOINTS)
+    robot = builder.AddSystem(MatrixGain(select))  # state = (q_d(k), 0)
+    builder.Connect(planner.GetOutputPort("q_d_horizon"), robot.get_input_port())
+    builder.Connect(robot.get_output_port(), sensor.GetInputPort("state"))
+    builder.Connect(
+        sensor.GetOutputPort("line_measurement"), planner.GetInputPort("line_measurement")
+    )
+    simulator = Simulator(builder.Build())
+    context = planner.GetMyContextFromRoot(simulator.get_mutable_context())
+    t0, t1 = PATH.constant_speed_interval()
+    errors, statuses = [], []
+    for k in range(int(t1 / T)):
+        simulator.AdvanceTo(k * T + 0.5 * T)
+        if k * T < t0 + 0.3:
+            continue
+        plan = planner.plan(context)
+        statuses.append(plan.status)
+        X_WR = PATH.pose(k * T)
+        p_RA = X_WR.inverse() @ (X_WB @ kinematics.tcp_pose(plan.q_d[0])).translation()
+        g = intersect_with_reference_plane(workpiece.guide_W, X_WR) - workpiece.p_RN
+        errors.append([p_RA[0] - g[0], p_RA[2] - g[2]])
+    errors = np.abs(np.array(errors))
+    print(
+        f"geometric sensor, two_lines={two_lines}: max |err| x {errors[:, 0].max() * 1e3:.4f}"
+        f" mm, z {errors[:, 1].max() * 1e3:.4f} mm; mean x {errors[:, 0].mean() * 1e3:.4f} mm,"
+        f" z {errors[:, 1].mean() * 1e3:.4f} mm"
+    )
+    assert all(s == TRACKING for s in statuses)
+    if two_lines:
+        assert errors[:, 0].max() < 0.3e-3 and errors[:, 1].max() < 0.6e-3
+    else:
+        assert errors[:, 0].max() < 0.1e-3 and errors[:, 1].max() < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("kind", "line", "amplitude"), [("tube", "right", 0.006), ("cable", "centre", 0.02)]
+)
+def test_horizon_polynomials_with_vision_fitted_lines(kind, line, amplitude):
+    """The horizon trick on the geometric sensor's line polynomials (5 rows)."""
+    from systems.camera import CameraConfig
+    from systems.geometric_sensor import GeometricLineSensor, GeometricSensorConfig
+    from systems.vision import VisionConfig
+    from systems.workpiece import WorkpieceConfig, build_workpiece, intersect_with_reference_plane
+
+    camera = CameraConfig()
+    workpiece = build_workpiece(
+        WorkpieceConfig(
+            kind=kind,
+            lines=[line],
+            offset_xy=[0.006, -0.008],
+            bend_amplitudes_m=[amplitude],
+            bend_harmonics=[3.0],
+            bend_phases_deg=[0.0],
+        ),
+        PATH,
+        camera.X_TC(),
+    )
+    sensor = GeometricLineSensor(
+        VisionConfig(),
+        camera.true_model(),
+        camera,
+        PATH,
+        workpiece,
+        X_WB,
+        RATES.camera_period_s,
+        sensor=GeometricSensorConfig(),
+    )
+    nominal = [(n.x_n, n.z_n) for n in workpiece.lines]
+    planner = PathPlanner(PlannerConfig(), PATH, nominal, X_WB, kinematics.X_FT, T, Q0)
+    t0, t1 = PATH.constant_speed_interval()
+    q, previous, worst, visible = Q0, None, 0.0, []
+    for t in np.arange(t0, t1 - 0.3, 0.02):
+        X_WR = PATH.pose(t)
+        g = intersect_with_reference_plane(workpiece.guide_W, X_WR) - workpiece.p_RN
+        q = kinematics.solve_ik(X_WB.inverse() @ (X_WR @ RigidTransform([g[0], 0, g[2]])), q)
+        m = sensor.measure(t, np.concatenate([q, np.zeros(NUM_JOINTS)]), previous)
+        previous = m
+        if not m.all_valid:  # the sensor's windows can lose a strongly bent cable
+            continue
+        times = t + 0.02 + np.arange(planner.n_d + 1) * T
+        poly = planner.corrections_from(m, times)
+        every = planner.corrections_every_step(m, times)
+        ok = np.all(np.isfinite(every), axis=1)
+        visible.append(int(np.count_nonzero(ok)))
+        worst = max(worst, float(np.max(np.abs(poly.evaluate(times[ok]) - every[ok]))))
+    print(
+        f"{kind} {amplitude}: max |poly - every step| {worst * 1e3:.4f} mm, "
+        f"visible steps {min(visible)}..{max(visible)}"
+    )
+    # Frames in which the sensor kept the strongly bent line (degree-3 fits need all 5 rows).
+    assert len(visible) >= 25
+    assert worst < 0.05e-3
+    assert min(visible) >= 6

@@ -1,0 +1,267 @@
+"""Eq. (5)-(15) against synthetic lines made from known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from systems.interfaces import LinePolynomial
+from systems.planner_math import (
+    SolveFailure,
+    accel_limited_step,
+    fit_correction_polynomials,
+    horizon_sample_indices,
+    pd_servo_error,
+    pd_update,
+    solve_one_line,
+    solve_two_lines,
+)
+
+# The paper's geometry (Fig. 1d): camera ~0.12 m lateral of the tool, ~0.3 m above the
+# tcp, tilted ~20 deg toward the line under the tool; lines 5 cm below the tcp.
+NOMINAL = [np.array([-0.01, 0.0, 0.05]), np.array([0.01, 0.0, 0.05])]
+ETA_HALF_RANGE = 0.31  # 288 rows, fy = 463 px
+
+
+def camera_in_reference(rng, tilt_deg=None) -> RigidTransform:
+    """A random camera pose in a (future) reference frame R, paper-like."""
+    tilt = np.radians(tilt_deg if tilt_deg is not None else rng.uniform(15, 25))
+    p_RC = np.array(
+        [0.12 + rng.uniform(-0.02, 0.02), rng.uniform(-0.06, 0.02), -0.30 + rng.uniform(-0.05, 0.1)]
+    )
+    # Optical axis down (+z_R), tilted about y toward the tool; small roll/yaw from the
+    # mount, a heading change of the curved path between exposure and the step.
+    R = (
+        RotationMatrix.MakeZRotation(rng.uniform(-0.25, 0.25))
+        @ RotationMatrix.MakeYRotation(-tilt)
+        @ RotationMatrix(RollPitchYaw(rng.uniform(-0.05, 0.05, size=3)))
+    )
+    return RigidTransform(R, p_RC)
+
+
+def project(X_RC: RigidTransform, p_R: np.ndarray) -> np.ndarray:
+    p_C = X_RC.inverse() @ np.atleast_2d(p_R).T
+    return np.array([p_C[0] / p_C[2], p_C[1] / p_C[2], p_C[2]])
+
+
+def exact_poly(X_RC, p_RS, rng, curvature=1.0) -> LinePolynomial:
+    """A cubic through the image of p_RS: an exactly polynomial (curved) line."""
+    xi_s, eta_s, _ = project(X_RC, p_RS).ravel()
+    a = curvature * rng.uniform(-1, 1, size=3) * [0.3, 0.5, 0.8]
+    eta = np.linspace(-ETA_HALF_RANGE, ETA_HALF_RANGE, 9)
+    h = eta - eta_s
+    xi = xi_s + a[0] * h + a[1] * h**2 + a[2] * h**3
+    return LinePolynomial(np.polyfit(eta, xi, 3), -ETA_HALF_RANGE, ETA_HALF_RANGE)
+
+
+def projected_arc_poly(X_RC, p_RS, radius, heading, degree=9) -> LinePolynomial:
+    """A 3-D circular arc through p_RS (in a tilted plane), projected and fitted, eq. (5)."""
+    s = np.linspace(-0.4, 0.4, 801)
+    tangent = np.array([np.sin(heading), np.cos(heading), 0.05])
+    tangent /= np.linalg.norm(tangent)
+    normal = np.cross(tangent, [0.2, 0.0, 1.0])
+    normal /= np.linalg.norm(normal)
+    pts = (
+        p_RS[:, None]
+        + np.outer(tangent, radius * np.sin(s / radius))
+        + np.outer(normal, radius * (1 - np.cos(s / radius)))
+    )
+    xi, eta, z = project(X_RC, pts.T)
+    keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
+    coeffs = np.polyfit(eta[keep], xi[keep], degree)
+    return LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max()))
+
+
+def offsets(rng):
+    return rng.uniform(-0.05, 0.05), rng.uniform(-0.03, 0.03)
+
+
+def test_two_lines_exact_polynomials_recover_correction():
+    rng = np.random.default_rng(1)
+    worst, iters = 0.0, []
+    for _ in range(200):
+        X_RC = camera_in_reference(rng)
+        dx, dz = offsets(rng)
+        shift = np.array([dx, 0.0, dz])
+        polys = [exact_poly(X_RC, n + shift, rng) for n in NOMINAL]
+        res = solve_two_lines(X_RC, *polys, *NOMINAL)
+        assert res.ok, res.reason
+        worst = max(worst, abs(res.x_d - dx), abs(res.z_d - dz))
+        iters.append(res.iterations)
+        # The unknowns are the true image points and depths.
+        for i, n in enumerate(NOMINAL):
+            np.testing.assert_allclose(
+                [res.xi[i], res.eta[i], res.z[i]], project(X_RC, n + shift).ravel(), atol=1e-7
+            )
+    assert worst < 1e-7
+    # Strongly curved lines and large heading changes: a few cases need more than 3.
+    counts = np.bincount(iters)
+    print("two-line iteration histogram", counts)
+    assert max(iters) <= 6 and np.mean(np.array(iters) <= 3) > 0.95, counts
+
+
+def test_one_line_exact_polynomial_recovers_correction():
+    rng = np.random.default_rng(2)
+    worst, iters = 0.0, []
+    for _ in range(200):
+        X_RC = camera_in_reference(rng)
+        dx, _ = offsets(rng)
+        n = NOMINAL[0]
+        poly = exact_poly(X_RC, n + np.array([dx, 0.0, 0.0]), rng)
+        res = solve_one_line(X_RC, poly, n)
+        assert res.ok, res.reason
+        assert res.z_d == 0.0
+        worst = max(worst, abs(res.x_d - dx))
+        iters.append(res.iterations)
+    assert worst < 1e-7
+    print("one-line iteration histogram", np.bincount(iters), "worst", worst)
+    assert max(iters) <= 3, np.bincount(iters)
+
+
+def test_paper_geometry_converges_within_three_iterations():
+    """Camera 0.12 m lateral, tilted 20 deg, 0.3-0.5 m from the line, at the current step."""
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        tilt = np.radians(20.0)
+        p_RC = np.array([0.12, rng.uniform(-0.02, 0.0), -rng.uniform(0.25, 0.45)])
+        X_RC = RigidTransform(RotationMatrix.MakeYRotation(-tilt), p_RC)
+        dx, dz = offsets(rng)
+        shift = np.array([dx, 0.0, dz])
+        polys = [exact_poly(X_RC, n + shift, rng) for n in NOMINAL]
+        two = solve_two_lines(X_RC, *polys, *NOMINAL)
+        one = solve_one_line(
+            X_RC, exact_poly(X_RC, NOMINAL[0] + np.array([dx, 0, 0]), rng), NOMINAL[0]
+        )
+        assert two.ok and one.ok
+        assert two.iterations <= 3 and one.iterations <= 3, (two.iterations, one.iterations)
+        assert abs(two.x_d - dx) < 1e-7 and abs(two.z_d - dz) < 1e-7
+        assert abs(one.x_d - dx) < 1e-7
+
+
+def test_projected_curved_3d_lines_fitted_polynomials_recover_to_1e6():
+    """Lines that are not polynomials in the image: project 3-D arcs and fit eq. (5)."""
+    rng = np.random.default_rng(4)
+    worst_two, worst_one = 0.0, 0.0
+    for _ in range(40):
+        X_RC = camera_in_reference(rng)
+        dx, dz = offsets(rng)
+        shift = np.array([dx, 0.0, dz])
+        heading, radius = rng.uniform(-0.2, 0.2), rng.uniform(0.4, 1.5)
+        polys = [projected_arc_poly(X_RC, n + shift, radius, heading) for n in NOMINAL]
+        res = solve_two_lines(X_RC, *polys, *NOMINAL)
+        assert res.ok, res.reason
+        worst_two = max(worst_two, abs(res.x_d - dx), abs(res.z_d - dz))
+        one = solve_one_line(
+            X_RC,
+            projected_arc_poly(X_RC, NOMINAL[0] + np.array([dx, 0, 0]), radius, heading),
+            NOMINAL[0],
+        )
+        assert one.ok, one.reason
+        worst_one = max(worst_one, abs(one.x_d - dx))
+    assert worst_two < 1e-6
+    assert worst_one < 1e-6
+
+
+def test_identical_lines_are_a_singular_system():
+    rng = np.random.default_rng(5)
+    X_RC = camera_in_reference(rng)
+    poly = exact_poly(X_RC, NOMINAL[0] + np.array([0.02, 0, 0.01]), rng)
+    res = solve_two_lines(X_RC, poly, poly, NOMINAL[0], NOMINAL[0])
+    assert not res.ok
+    assert res.failure is SolveFailure.SINGULAR
+    assert np.isnan(res.x_d) and np.isnan(res.z_d)
+
+
+def test_point_behind_camera_is_a_failure():
+    rng = np.random.default_rng(6)
+    X_RC = camera_in_reference(rng, tilt_deg=20)
+    # Camera turned to look up: the only intersection with y_R = 0 on the image line is behind.
+    X_up = RigidTransform(X_RC.rotation() @ RotationMatrix.MakeXRotation(np.pi), X_RC.translation())
+    p = NOMINAL[0] + np.array([0.03, 0, 0])
+    p_C = X_up.inverse() @ p
+    xi_s, eta_s = p_C[0] / p_C[2], p_C[1] / p_C[2]
+    assert p_C[2] < 0
+    poly = LinePolynomial(np.array([0.1, xi_s - 0.1 * eta_s]), eta_s - 0.3, eta_s + 0.3)
+    res = solve_one_line(X_up, poly, NOMINAL[0])
+    assert not res.ok
+    assert res.failure is SolveFailure.BEHIND_CAMERA
+
+
+def test_eta_outside_fitted_range_is_a_failure():
+    rng = np.random.default_rng(7)
+    X_RC = camera_in_reference(rng)
+    p = NOMINAL[0] + np.array([0.02, 0, 0])
+    _, eta_s, _ = project(X_RC, p).ravel()
+    good = exact_poly(X_RC, p, rng)
+    short = LinePolynomial(good.coefficients, eta_s + 0.05, eta_s + 0.2)
+    res = solve_one_line(X_RC, short, NOMINAL[0])
+    assert not res.ok and res.failure is SolveFailure.OUT_OF_RANGE
+    assert "eta" in res.reason
+    # The same line with its full range works, and the margin is honoured.
+    assert solve_one_line(X_RC, good, NOMINAL[0]).ok
+
+
+def test_no_convergence_is_reported():
+    from systems.planner_math import SolverOptions
+
+    rng = np.random.default_rng(8)
+    X_RC = camera_in_reference(rng)
+    polys = [exact_poly(X_RC, n + np.array([0.05, 0, 0.03]), rng) for n in NOMINAL]
+    res = solve_two_lines(X_RC, *polys, *NOMINAL, options=SolverOptions(max_iterations=1))
+    assert not res.ok and res.failure is SolveFailure.NO_CONVERGENCE
+    assert res.iterations == 1
+
+
+def test_pd_servo_error_eq15_is_the_lateral_offset_in_the_centre_row():
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        X_TC = camera_in_reference(rng, tilt_deg=20)
+        x_n, z_n = -0.01, 0.05
+        dx = rng.uniform(-0.05, 0.05)
+        # A straight line along y_T at (x_n + dx, z_n): its image point in row eta = 0.
+        d_C = X_TC.rotation().inverse() @ np.array([0.0, 1.0, 0.0])
+        p0_C = X_TC.inverse() @ np.array([x_n + dx, 0.0, z_n])
+        # Point on the 3-D line with eta = 0: p0 + s d with (p0 + s d)_y = 0.
+        s = -p0_C[1] / d_C[1]
+        p_C = p0_C + s * d_C
+        xi0 = p_C[0] / p_C[2]
+        poly = LinePolynomial(np.array([0.2, xi0]), -0.3, 0.3)
+        res = pd_servo_error(X_TC, poly, x_n, z_n)
+        assert res.ok
+        assert abs(res.e_x - dx) < 1e-12
+    off = LinePolynomial(np.array([0.0, 0.0]), 0.1, 0.3)
+    assert not pd_servo_error(X_TC, off, x_n, z_n).ok
+
+
+def test_pd_update_eq14():
+    assert pd_update(0.01, 0.004, 0.002, kp=0.5, kd=0.25) == pytest.approx(0.01 + 0.002 + 0.0005)
+
+
+def test_accel_limited_step_respects_limits_and_arrives():
+    dt, a_max, v_max = 0.012, 3.0, 0.5
+    x, v, xs = 0.0, 0.0, [0.0]
+    for _ in range(200):
+        x, v = accel_limited_step(x, v, 0.05, dt, a_max, v_max)
+        xs.append(x)
+    xs = np.array(xs)
+    acc = np.diff(xs, 2) / dt**2
+    assert np.max(np.abs(acc)) <= a_max * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(xs))) / dt <= v_max * (1 + 1e-9)
+    assert abs(xs[-1] - 0.05) < 1e-9
+    assert xs.max() <= 0.05 + 1e-4  # no real overshoot
+
+
+def test_correction_polynomials_fit_and_continue_along_the_end_tangent():
+    t = np.linspace(1.0, 1.24, 5)
+    c = np.column_stack([0.01 + 0.02 * (t - 1) ** 2, -0.003 * (t - 1)])
+    poly = fit_correction_polynomials(t, c, degree=2)
+    np.testing.assert_allclose(poly.evaluate(t), c, atol=1e-14)
+    # Outside the fitted times: value and slope of the ends, continued linearly.
+    slope_lo = np.array([0.0, -0.003])
+    slope_hi = np.array([0.04 * 0.24, -0.003])
+    expected = np.vstack([c[0] + slope_lo * (0.5 - 1.0), c[-1] + slope_hi * (2.0 - 1.24)])
+    np.testing.assert_allclose(poly.evaluate([0.5, 2.0]), expected, atol=1e-12)
+    # Fewer samples than degree + 1: the degree drops.
+    assert len(fit_correction_polynomials(t[:2], c[:2], degree=3).coeffs_x) == 2
+    np.testing.assert_array_equal(horizon_sample_indices(20, 5), [0, 5, 10, 15, 20])
