@@ -25,7 +25,7 @@ from systems.kinematics import X_FT
 from systems.measurement_log import MeasurementLogger
 from systems.path_planner import NoSensorPlanner, PathPlanner
 from systems.pd_servo import PdVisualServo
-from systems.reference_path import ReferencePath
+from systems.reference_path import ReferencePath, check_reachable
 from systems.vision import VisionSystem
 from systems.workpiece import Workpiece, build_workpiece
 
@@ -71,12 +71,14 @@ def build_experiment(
     method = scenario.method
     rendered = uses_sensor(method) and scenario.sensor == "rendered"
 
+    # The whole path is checked for reach, joint limits and speeds before anything runs.
+    _, q_reference = check_reachable(reference_path, X_WB, rates.interface_period_s)
+    q_initial = q_reference[0]
     station = make_station(
         scenario, workpiece=workpiece, with_camera=rendered, meshcat=meshcat, asset_dir=asset_dir
     )
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
-    q_initial = reference_path.joint_positions([0.0], X_WB, None)[0]
 
     sensor = None
     measurement_log = None

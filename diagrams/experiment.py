@@ -19,7 +19,7 @@ from pydrake.systems.analysis import Simulator
 from diagrams.builder import Experiment, build_experiment, uses_sensor
 from diagrams.evaluation import evaluate
 from diagrams.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
-from systems.reference_path import check_reachable
+from diagrams.visualization import draw_reference_path, draw_run_paths
 
 
 class LineLostError(RuntimeError):
@@ -88,8 +88,6 @@ def run(
     asset_dir = out_path / "assets" if out_path is not None else None
 
     experiment = build_experiment(scenario, meshcat=meshcat, asset_dir=asset_dir)
-    X_WB = scenario.robot.X_WB()
-    check_reachable(experiment.reference_path, X_WB, scenario.rates.interface_period_s)
 
     simulator = Simulator(experiment.diagram)
     context = simulator.get_mutable_context()
@@ -97,8 +95,11 @@ def run(
     simulator.Initialize()
 
     duration = simulation_duration(scenario, experiment.reference_path.duration)
-    if meshcat is not None and scenario.visualization.record_html:
-        meshcat.StartRecording(frames_per_second=1.0 / scenario.visualization.publish_period_s)
+    if meshcat is not None:
+        meshcat.Delete("/paths")
+        draw_reference_path(meshcat, experiment.reference_path)
+        if scenario.visualization.record_html:
+            meshcat.StartRecording(frames_per_second=1.0 / scenario.visualization.publish_period_s)
 
     bar = Progress(duration, progress, label=f"{scenario.name} / {scenario.method}")
     stopped_reason = None
@@ -121,9 +122,11 @@ def run(
     result.metrics["wall_time_s"] = float(time.perf_counter() - wall_start)
     result.metrics["stopped_reason"] = stopped_reason
 
-    if meshcat is not None and scenario.visualization.record_html:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
+    if meshcat is not None:
+        draw_run_paths(meshcat, experiment, result.signals)
+        if scenario.visualization.record_html:
+            meshcat.StopRecording()
+            meshcat.PublishRecording()
     if out_path is not None:
         write_outputs(result, meshcat, plots)
     if stopped_reason is not None:

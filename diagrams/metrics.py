@@ -38,8 +38,13 @@ def tcp_positions_W(q_a: np.ndarray, X_WB: RigidTransform, X_FT: RigidTransform)
 
 
 def true_correction(workpiece: Workpiece, X_WR: RigidTransform) -> np.ndarray:
-    """The correction (x_d, z_d) that puts the tcp where the true line says (eq. 3)."""
+    """The correction (x_d, z_d) that puts the tcp where the true line says (eq. 3).
+
+    NaN where the true line does not cross the reference frame's x-z plane near the tcp.
+    """
     p_RS = intersect_with_reference_plane(workpiece.guide_W, X_WR)
+    if p_RS is None:
+        return np.full(2, np.nan)
     p_RN = workpiece.nominal_guide_R
     return np.array([p_RS[0] - p_RN[0], p_RS[2] - p_RN[2]])
 
@@ -97,11 +102,14 @@ def path_error_series(
     for i, t in enumerate(times):
         window = np.nonzero(np.abs(path.times - t) <= search_s)[0]
         d = np.linalg.norm(path.p_WD[window] - p_WA[i], axis=1)
-        j = window[int(np.argmin(d))]
+        if not np.any(np.isfinite(d)):
+            errors[i], corrections[i] = np.nan, np.nan
+            continue
+        j = window[int(np.nanargmin(d))]
         # Refine on the neighbouring segments: project onto the polyline.
-        best = (d.min(), path.p_WD[j], j)
+        best = (np.nanmin(d), path.p_WD[j], j)
         for a, b in ((j - 1, j), (j, j + 1)):
-            if a < 0 or b >= len(path.times):
+            if a < 0 or b >= len(path.times) or not np.all(np.isfinite(path.p_WD[[a, b]])):
                 continue
             seg = path.p_WD[b] - path.p_WD[a]
             s = np.clip(np.dot(p_WA[i] - path.p_WD[a], seg) / max(np.dot(seg, seg), 1e-18), 0, 1)
@@ -116,8 +124,9 @@ def path_error_series(
 
 
 def summarize_abs(values_m: np.ndarray) -> dict:
-    """Mean of the absolute value and maximum, in millimetres."""
-    values = np.abs(np.asarray(values_m)) * 1e3
+    """Mean of the absolute value and maximum, in millimetres (None without a finite value)."""
+    values = np.abs(np.asarray(values_m, dtype=float)) * 1e3
+    values = values[np.isfinite(values)]
     if values.size == 0:
         return {"mean": None, "max": None}
     return {"mean": float(values.mean()), "max": float(values.max())}

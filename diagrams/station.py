@@ -14,6 +14,7 @@ Exported ports:
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,9 +25,14 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from diagrams.robot import add_kr6
 from diagrams.scenario import Scenario
+from diagrams.visualization import add_camera_frustum
 from systems.camera import add_camera
 from systems.industrial_controller import IndustrialController
 from systems.workpiece import Workpiece, register_textured_floor, register_workpiece
+
+
+def _scratch_dir() -> Path:
+    return Path(tempfile.mkdtemp(prefix="tiltrack-"))
 
 
 @dataclass
@@ -67,6 +73,8 @@ def make_station(
     register_textured_floor(plant, None if asset_dir is None else asset_dir / "floor")
     if workpiece is not None:
         register_workpiece(plant, workpiece, asset_dir)
+    if meshcat is not None and scenario.visualization.show_camera_frustum:
+        add_camera_frustum(plant, scenario.camera, asset_dir or _scratch_dir())
     plant.Finalize()
 
     controller = builder.AddSystem(
