@@ -40,6 +40,7 @@ class Experiment:
     reference_path: ReferencePath
     workpiece: Workpiece
     sensor: LeafSystem | None
+    camera_sampler: CameraSampler | None
     planner: LeafSystem
     feedforward: LeafSystem
     state_log: VectorLogSink
@@ -81,6 +82,7 @@ def build_experiment(
     builder.AddNamedSystem("station", station.diagram)
 
     sensor = None
+    sampler = None
     measurement_log = None
     if uses_sensor(method):
         identified = identified_camera_model(scenario.camera)
@@ -201,6 +203,7 @@ def build_experiment(
         reference_path=reference_path,
         workpiece=workpiece,
         sensor=sensor,
+        camera_sampler=sampler,
         planner=planner,
         feedforward=feedforward,
         state_log=state_log,

@@ -1,9 +1,10 @@
 """`tiltrack calibrate`: identify the camera's intrinsics and lens from rendered views.
 
-A small Drake scene (the camera's RgbdSensor fixed in the world, a chessboard on a free
-body) is rendered at several board poses; each image gets the TRUE lens distortion and the
-sensor noise exactly as in the simulation (systems.camera.process_frame); OpenCV identifies
-K and the distortion (systems.calibration) and the result is written to the file that
+A small Drake scene (the camera's RgbdSensor fixed in the world, a ChArUco board, or a
+plain chessboard, on a free body) is rendered at several board poses; each image gets the
+TRUE lens distortion and the sensor noise exactly as in the simulation
+(systems.camera.process_frame); OpenCV identifies K and the distortion (systems.calibration)
+and the result is written to the file that
 camera.calibration_file names (default models/calibration/ccir_field.yaml).
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import cv2
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -20,6 +22,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from systems.calibration import (
     CalibrationResult,
+    CharucoSpec,
     ChessboardSpec,
     calibrate,
     projection_difference_px,
@@ -42,7 +45,9 @@ BLACK = np.array([0.06, 0.06, 0.06, 1.0])
 class TargetScene:
     """The camera at the world origin (X_WC = I) and a chessboard whose pose can be set."""
 
-    def __init__(self, config: CameraConfig, spec: ChessboardSpec, supersample: int = 3):
+    def __init__(
+        self, config: CameraConfig, spec: ChessboardSpec | CharucoSpec, supersample: int = 3
+    ):
         self.config = config
         self.spec = spec
         self.warp = LensWarp.from_model(config.true_model(), supersample)
@@ -52,7 +57,10 @@ class TargetScene:
         self.body = plant.AddRigidBody(
             "target", SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(0.3, 0.2, 0.01))
         )
-        add_chessboard_geometry(plant, self.body, spec)
+        if isinstance(spec, CharucoSpec):
+            add_charuco_geometry(plant, self.body, spec)
+        else:
+            add_chessboard_geometry(plant, self.body, spec)
         plant.Finalize()
         self.sensor = builder.AddSystem(
             make_rgbd_sensor(config, scene_graph.world_frame_id(), RigidTransform(), self.warp)
@@ -102,6 +110,108 @@ def add_chessboard_geometry(plant, body, spec: ChessboardSpec) -> None:
             )
 
 
+def write_charuco_obj(spec: CharucoSpec, out_dir: Path, px_per_square: int = 160) -> Path:
+    """The board as a textured quad (OBJ + MTL + PNG) in the board frame of OpenCV's
+    ChArUco (x right, y down the printed board, z into it), one white square of margin."""
+    nx, ny = spec.squares
+    p, s = px_per_square, spec.square_m
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png = out_dir / "charuco.png"
+    image = spec.board().generateImage(((nx + 2) * p, (ny + 2) * p), marginSize=p, borderBits=1)
+    cv2.imwrite(str(png), image)
+    x0, y0, x1, y1 = -s, -s, (nx + 1) * s, (ny + 1) * s
+    # The printed face looks toward -z; texture row 0 (v = 1) is the board's y = -s.
+    obj = "\n".join(
+        [
+            "mtllib charuco.mtl",
+            f"v {x0} {y0} 0",
+            f"v {x1} {y0} 0",
+            f"v {x1} {y1} 0",
+            f"v {x0} {y1} 0",
+            "vt 0 1",
+            "vt 1 1",
+            "vt 1 0",
+            "vt 0 0",
+            "vn 0 0 -1",
+            "usemtl board",
+            "f 1/1/1 4/4/1 3/3/1 2/2/1",
+        ]
+    )
+    (out_dir / "charuco.obj").write_text(obj + "\n")
+    (out_dir / "charuco.mtl").write_text(
+        f"newmtl board\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nNs 1\nillum 1\nmap_Kd {png.resolve()}\n"
+    )
+    return out_dir / "charuco.obj"
+
+
+def add_charuco_geometry(plant, body, spec: CharucoSpec) -> None:
+    """The ChArUco board (textured quad, out/meshes/charuco_*) as the body's visual."""
+    from pydrake.geometry import (
+        GeometryInstance,
+        IllustrationProperties,
+        Mesh,
+        PerceptionProperties,
+        Rgba,
+    )
+
+    nx, ny = spec.squares
+    name = f"charuco_{nx}x{ny}_{spec.square_m * 1e3:g}mm_{spec.marker_m * 1e3:g}mm"
+    obj = write_charuco_obj(spec, REPO_DIR / "out" / "meshes" / name)
+    instance = GeometryInstance(RigidTransform(), Mesh(str(obj)), "charuco")
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse", Rgba(0.7, 0.7, 0.7, 1.0))
+    instance.set_illustration_properties(illustration)
+    instance.set_perception_properties(PerceptionProperties())
+    plant.RegisterVisualGeometry(body, instance)
+
+
+def charuco_view_poses(
+    config: CameraConfig,
+    spec: CharucoSpec,
+    count: int,
+    seed: int,
+    candidates: int = 3000,
+    max_tilt_deg: float = 55.0,
+) -> list[RigidTransform]:
+    """Board poses X_CB, 0.25-0.6 m away and tilted up to 55 deg, in which the board fills
+    much of the image (at least 30 % of its corners visible), chosen greedily so that the
+    visible corners cover the whole image up to its border and corners."""
+    model = config.true_model()
+    rng = np.random.default_rng(seed)
+    nx, ny = spec.squares
+    c_B = np.array([0.5 * nx * spec.square_m, 0.5 * ny * spec.square_m, 0.0])
+    corners_B = spec.object_points().astype(float)
+    half = np.array([0.5 * model.width / model.fx, 0.5 * model.height / model.fy])
+    cells = (16, 6)
+    pool: list[tuple[RigidTransform, np.ndarray]] = []
+    for _ in range(candidates):
+        d = rng.uniform(0.25, 0.6)
+        tilt = np.radians(rng.uniform(-max_tilt_deg, max_tilt_deg, size=2))
+        R_CB = RollPitchYaw(tilt[0], tilt[1], np.radians(rng.uniform(-20, 20))).ToRotationMatrix()
+        target = rng.uniform(-1.0, 1.0, size=2) * half
+        X_CB = RigidTransform(
+            R_CB, np.array([target[0] * d, target[1] * d, d]) - R_CB.multiply(c_B)
+        )
+        p_C = X_CB.multiply(corners_B.T).T
+        if (p_C[:, 2] < 0.1).any():
+            continue
+        uv, _ = model.project(p_C)
+        uv = uv[model.in_image(uv, margin=3.0)]
+        if len(uv) < 0.3 * len(corners_B):
+            continue
+        cx = np.clip((uv[:, 0] / model.width * cells[0]).astype(int), 0, cells[0] - 1)
+        cy = np.clip((uv[:, 1] / model.height * cells[1]).astype(int), 0, cells[1] - 1)
+        pool.append((X_CB, np.unique(cy * cells[0] + cx)))
+    coverage = np.zeros(cells[0] * cells[1])
+    chosen: list[RigidTransform] = []
+    while pool and len(chosen) < count:
+        scores = [np.sum(1.0 / (1.0 + coverage[c])) for _, c in pool]
+        X_CB, c = pool.pop(int(np.argmax(scores)))
+        coverage[c] += 1
+        chosen.append(X_CB)
+    return chosen
+
+
 def board_outline_B(spec: ChessboardSpec, margin_squares: float = 1.0) -> np.ndarray:
     nx, ny = spec.inner_corners
     s = spec.square_m
@@ -118,7 +228,7 @@ def view_poses(
     max_tilt_deg: float = 50.0,
 ) -> list[RigidTransform]:
     """Board poses X_CB that show the whole board (with a white margin) in the image, tilted
-    up to 40 deg, chosen greedily so that the corners cover the whole image (the lens model
+    up to max_tilt_deg, chosen greedily so that the corners cover the whole image (the lens model
     is only identified where there are points: corners and edges matter most)."""
     model = config.true_model()
     rng = np.random.default_rng(seed)
@@ -157,17 +267,21 @@ def view_poses(
 
 def run_calibration(
     config: CameraConfig | None = None,
-    views: int = 40,
+    views: int = 200,
     seed: int = 3,
     supersample: int = 3,
-    spec: ChessboardSpec | None = None,
+    spec: ChessboardSpec | CharucoSpec | None = None,
     fix_k3: bool = True,
 ) -> tuple[CalibrationResult, list[np.ndarray]]:
     """Render the views, apply the true lens and noise, identify with OpenCV."""
     config = config or CameraConfig()
-    spec = spec or ChessboardSpec()
+    spec = spec or CharucoSpec()
     scene = TargetScene(config, spec, supersample)
-    images = [scene.render(X, i) for i, X in enumerate(view_poses(config, spec, views, seed))]
+    if isinstance(spec, CharucoSpec):
+        poses = charuco_view_poses(config, spec, views, seed)
+    else:
+        poses = view_poses(config, spec, views, seed)
+    images = [scene.render(X, i) for i, X in enumerate(poses)]
     return calibrate(images, spec, fix_k3=fix_k3), images
 
 
@@ -175,7 +289,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="tiltrack calibrate", description=__doc__)
     parser.add_argument("--scenario", help="take the camera section of this scenario")
     parser.add_argument("--out", help="calibration file (default: the camera's calibration_file)")
-    parser.add_argument("--views", type=int, default=40)
+    parser.add_argument("--views", type=int, default=200)
+    parser.add_argument(
+        "--target",
+        choices=["charuco", "chessboard"],
+        default="charuco",
+        help="charuco (default): a board larger than the view, corners up to the image "
+        "border; chessboard: the whole board inside the image (principal point weaker)",
+    )
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--supersample", type=int, default=3)
     parser.add_argument("--estimate-k3", action="store_true")
@@ -186,8 +307,9 @@ def main(argv: list[str] | None = None) -> int:
         from diagrams.scenario import load_scenario
 
         config = load_scenario(args.scenario).camera
+    spec = CharucoSpec() if args.target == "charuco" else ChessboardSpec()
     result, images = run_calibration(
-        config, args.views, args.seed, args.supersample, fix_k3=not args.estimate_k3
+        config, args.views, args.seed, args.supersample, spec, fix_k3=not args.estimate_k3
     )
     out = Path(args.out) if args.out else config.calibration_path()
     # The simulator knows the truth: report how well the identified model matches it.
@@ -197,7 +319,8 @@ def main(argv: list[str] | None = None) -> int:
         out,
         result,
         {
-            "source": "tiltrack calibrate (rendered chessboard, true lens + noise)",
+            "source": f"tiltrack calibrate (rendered {args.target}, true lens + noise)",
+            "target": repr(spec),
             "views_seed": args.seed,
             "noise_sigma": float(config.noise_sigma),
             "check_rms_vs_true_px": rms_true,
@@ -205,8 +328,6 @@ def main(argv: list[str] | None = None) -> int:
         },
     )
     if args.save_images:
-        import cv2
-
         folder = Path(args.save_images)
         folder.mkdir(parents=True, exist_ok=True)
         for i, image in enumerate(images):

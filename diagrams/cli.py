@@ -49,6 +49,17 @@ def _print_metrics(metrics: dict) -> None:
         print(f"  STOPPED: {metrics['stopped_reason']}")
 
 
+def _print_paper_column(metrics: dict) -> None:
+    """The run beside the paper's column for the same experiment, if there is one."""
+    from diagrams.tables import TABLES, format_table
+
+    for title, columns in TABLES.items():
+        for column in columns:
+            if column.scenario == metrics["scenario"] and column.method == metrics["method"]:
+                print(f"\n{title}, simulated (paper):\n")
+                print(format_table("metric", [column], {column.title: metrics}))
+
+
 def cmd_run(args) -> int:
     from diagrams.experiment import make_meshcat, run
     from diagrams.scenario import load_scenario
@@ -60,6 +71,7 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else DEFAULT_OUT / f"{scenario.name}-{scenario.method}"
     result = run(scenario, out_dir=out, meshcat=meshcat)
     _print_metrics(result.metrics)
+    _print_paper_column(result.metrics)
     print(f"results in {out.resolve()}")
     for name, path in result.files.items():
         print(f"  {name}: {path}")
@@ -133,19 +145,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-meshcat", action="store_true")
     p.set_defaults(func=cmd_demo)
 
-    for name, module, text in (
-        ("calibrate", "diagrams.calibrate", "identify intrinsics and distortion with OpenCV"),
-        ("learn-ff", "diagrams.learn_feedforward", "learn the feedforward parameters"),
-        ("sweep", "diagrams.sweep", "run a parameter study"),
-        ("bench", "diagrams.bench", "benchmark the loop and its parts"),
-    ):
-        p = sub.add_parser(name, help=text, add_help=False)
-        p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=lambda a, m=module: _delegate(m, a.rest))
+    for name, (_, text) in DELEGATED.items():
+        sub.add_parser(name, help=text, add_help=False)
     return parser
 
 
+# Commands whose arguments their own module parses: name -> (module, help).
+DELEGATED = {
+    "calibrate": ("diagrams.calibrate", "identify intrinsics and distortion with OpenCV"),
+    "learn-ff": ("diagrams.learn_feedforward", "learn the feedforward parameters"),
+    "sweep": ("diagrams.sweep", "run a parameter study"),
+    "bench": ("diagrams.bench", "benchmark the loop and its parts"),
+}
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in DELEGATED:
+        return _delegate(DELEGATED[argv[0]][0], argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

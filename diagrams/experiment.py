@@ -116,6 +116,10 @@ def run(
 
     result = RunResult(scenario=scenario, metrics={}, out_dir=out_path, experiment=experiment)
     result.stopped_reason = stopped_reason
+    if out_path is not None:
+        camera_view = save_camera_view(experiment, context, out_path / "camera_view.png")
+        if camera_view is not None:
+            result.files["camera_view"] = camera_view
     result.signals = evaluate(experiment, context)
     result.metrics = result.signals.pop("metrics")
     result.metrics["sim_time_s"] = float(context.get_time())
@@ -132,6 +136,20 @@ def run(
     if stopped_reason is not None:
         print(f"[tiltrack] run stopped: {stopped_reason}", file=sys.stderr)
     return result
+
+
+def save_camera_view(experiment: Experiment, context, path: Path) -> Path | None:
+    """The last camera image with the search windows, edge points, line polynomials and
+    desired line positions drawn on it (the paper's Fig. 3); None without a camera."""
+    if experiment.camera_sampler is None:
+        return None
+    sampler = experiment.camera_sampler
+    image = sampler.GetOutputPort("stamped_image").Eval(sampler.GetMyContextFromRoot(context))
+    sensor = experiment.sensor
+    measurement = sensor.GetOutputPort("line_measurement").Eval(
+        sensor.GetMyContextFromRoot(context)
+    )
+    return sensor.save_overlay_png(path, image, measurement)
 
 
 def line_lost_reason(experiment: Experiment, context, t: float) -> str | None:

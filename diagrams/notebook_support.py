@@ -41,22 +41,42 @@ def markdown_table(headers: Sequence[str], rows: Sequence[Sequence]) -> str:
     return "\n".join(lines)
 
 
-def _port_names(system, kind: str) -> list[str]:
-    if kind == "input":
-        ports = [system.get_input_port(i) for i in range(system.num_input_ports())]
-    else:
-        ports = [system.get_output_port(i) for i in range(system.num_output_ports())]
-    return [p.get_name() for p in ports]
+def _used_ports(diagram) -> set[tuple[int, str, int]]:
+    """(id(system), 'input'|'output', index) of every connected or exported port."""
+    used = set()
+    for (dst, in_index), (src, out_index) in diagram.connection_map().items():
+        used.add((id(dst), "input", int(in_index)))
+        used.add((id(src), "output", int(out_index)))
+    for i in range(diagram.num_input_ports()):
+        for system, index in diagram.GetInputPortLocators(diagram.get_input_port(i).get_index()):
+            used.add((id(system), "input", int(index)))
+    for i in range(diagram.num_output_ports()):
+        system, index = diagram.get_output_port_locator(diagram.get_output_port(i).get_index())
+        used.add((id(system), "output", int(index)))
+    return used
 
 
-def system_table(diagram) -> str:
-    """Markdown: every subsystem of ``diagram`` (one level) with its type and port names."""
+def _port_names(system, kind: str, used: set | None) -> list[str]:
+    count = system.num_input_ports() if kind == "input" else system.num_output_ports()
+    get = system.get_input_port if kind == "input" else system.get_output_port
+    return [
+        get(i).get_name() for i in range(count) if used is None or (id(system), kind, i) in used
+    ]
+
+
+def system_table(diagram, used_ports_only: bool = True) -> str:
+    """Markdown: every subsystem of ``diagram`` (one level) with its type and port names.
+
+    With ``used_ports_only`` a port is listed only when it is connected or exported (the
+    MultibodyPlant alone has some thirty ports).
+    """
+    used = _used_ports(diagram) if used_ports_only else None
     rows = [
         (
             s.get_name(),
             type(s).__name__,
-            ", ".join(_port_names(s, "input")) or "–",
-            ", ".join(_port_names(s, "output")) or "–",
+            ", ".join(_port_names(s, "input", used)) or "–",
+            ", ".join(_port_names(s, "output", used)) or "–",
         )
         for s in diagram.GetSystems()
     ]
@@ -104,18 +124,28 @@ def plot_block_diagram(diagram, ax=None):
     edges = connections(diagram)
     names = [s.get_name() for s in diagram.GetSystems()]
     successors = {n: sorted({d for s, _, d, _ in edges if s == n and d != n}) for n in names}
-    layer = {names[0]: 0}
-    frontier = [names[0]]
-    while frontier:
-        nxt = []
-        for n in frontier:
-            for m in successors[n]:
-                if m not in layer:
-                    layer[m] = layer[n] + 1
-                    nxt.append(m)
-        frontier = nxt
+    # Depth-first from the first system: an edge to a system on the stack closes a loop.
+    back, done, stack = set(), set(), []
+
+    def visit(n):
+        stack.append(n)
+        for m in successors[n]:
+            if m in stack:
+                back.add((n, m))
+            elif m not in done:
+                visit(m)
+        stack.pop()
+        done.add(n)
+
     for n in names:
-        layer.setdefault(n, max(layer.values()) + 1)
+        if n not in done:
+            visit(n)
+    # Longest-path layers over the forward edges.
+    layer = dict.fromkeys(names, 0)
+    for _ in names:
+        for s, _, d, _ in edges:
+            if s != d and (s, d) not in back:
+                layer[d] = max(layer[d], layer[s] + 1)
     columns: dict[int, list[str]] = {}
     for n in names:
         columns.setdefault(layer[n], []).append(n)
@@ -133,13 +163,14 @@ def plot_block_diagram(diagram, ax=None):
             x, y, n, ha="center", va="center", fontsize=9,
             bbox={"boxstyle": "round", "fc": "#e8f0fe", "ec": "#3367d6"},
         )  # fmt: skip
+    back_edges = back
     drawn = set()
     for s, _, d, _ in edges:
         if (s, d) in drawn or s == d:
             continue
         drawn.add((s, d))
         (x0, y0), (x1, y1) = pos[s], pos[d]
-        back = x1 <= x0
+        back = (s, d) in back_edges
         ax.annotate(
             "", xy=(x1, y1), xytext=(x0, y0),
             arrowprops={
@@ -150,7 +181,7 @@ def plot_block_diagram(diagram, ax=None):
     xs = [p[0] for p in pos.values()]
     ys = [p[1] for p in pos.values()]
     ax.set_xlim(min(xs) - 1.2, max(xs) + 1.2)
-    ax.set_ylim(min(ys) - 1.0, max(ys) + 1.0)
+    ax.set_ylim(min(ys) - 1.0, max(ys) + 2.0)
     ax.set_axis_off()
     ax.set_title(f"{diagram.get_name()}: top-level systems (red: feedback into earlier systems)")
     return ax

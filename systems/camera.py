@@ -210,7 +210,11 @@ class LensWarp:
         return np.array([[s * K[0, 0], 0.0, cx], [0.0, s * K[1, 1], cy], [0.0, 0.0, 1.0]])
 
     def distort(self, rendered: np.ndarray) -> np.ndarray:
-        """Ideal render (render_size) -> distorted image (model size), same dtype."""
+        """Ideal render (render_size) -> distorted image (model size), same dtype and channels.
+
+        Channels are warped independently: a contiguous RGBA render warps faster than its
+        strided RGB view, with the same RGB result.
+        """
         out = cv2.remap(
             rendered,
             self.map_x,
@@ -236,19 +240,29 @@ def exposure_jitter(seed: int, index: int, sigma_s: float) -> float:
 
 
 def add_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
-    """uint8 HxWxC image + monochrome Gaussian noise of sigma grey levels (rounded, clipped)."""
+    """uint8 HxWxC image + monochrome Gaussian noise of sigma grey levels (rounded, clipped).
+
+    The sum is float32 and rounded half to even, then saturated to 0..255: OpenCV's add does
+    exactly what np.clip(np.rint(image.astype(float32) + noise), 0, 255) would, in one pass.
+    """
     if sigma <= 0.0:
         return image.copy()
-    noise = rng.standard_normal(image.shape[:2], dtype=np.float32) * np.float32(sigma)
-    out = image.astype(np.float32) + (noise[:, :, None] if image.ndim == 3 else noise)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    noise = rng.standard_normal(image.shape[:2], dtype=np.float32)
+    noise *= np.float32(sigma)
+    if image.ndim == 3:
+        noise = cv2.merge([noise] * image.shape[2])
+    return cv2.add(np.ascontiguousarray(image), noise, dtype=cv2.CV_8U)
 
 
 def process_frame(
-    rendered_rgb: np.ndarray, warp: LensWarp, noise_sigma: float, rng: np.random.Generator
+    rendered: np.ndarray, warp: LensWarp, noise_sigma: float, rng: np.random.Generator
 ) -> np.ndarray:
-    """What the real camera adds to the ideal render: the lens, then the sensor noise."""
-    return add_noise(warp.distort(rendered_rgb), noise_sigma, rng)
+    """What the real camera adds to the ideal render (RGB, or RGBA: alpha is dropped): the
+    lens, then the sensor noise. Returns the RGB image."""
+    distorted = warp.distort(rendered)
+    if distorted.ndim == 3 and distorted.shape[2] == 4:
+        distorted = cv2.cvtColor(distorted, cv2.COLOR_RGBA2RGB)
+    return add_noise(distorted, noise_sigma, rng)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -384,7 +398,7 @@ class CameraSampler(LeafSystem):
         rng = sample_rng(self._config.seed, index)
         jitter = exposure_jitter(self._config.seed, index, self._config.exposure_jitter_s)
         image = self.GetInputPort("color_image").Eval(context)
-        rgb = process_frame(image.data[:, :, :3], self._warp, self._config.noise_sigma, rng)
+        rgb = process_frame(image.data, self._warp, self._config.noise_sigma, rng)
         x = self.GetInputPort("state").Eval(context)
         value = StampedImage(
             exposure_time=t + jitter,
@@ -435,16 +449,18 @@ def benchmark_camera(frames: int = 10, config: CameraConfig | None = None) -> di
     X_WC = path.pose(0.5 * path.duration) @ config.X_TC()
     diagram, sensor, warp = make_fixed_camera_scene(config, X_WC, workpiece)
     port = sensor.color_image_output_port()
-    port.Eval(sensor.GetMyContextFromRoot(diagram.CreateDefaultContext()))  # warm-up
+    context = diagram.CreateDefaultContext()
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    port.Eval(sensor_context)  # warm-up (a context's first render sets up the renderer)
     render_ms, post_ms = [], []
     for k in range(frames):
-        # A fresh context has an empty cache: every Eval below renders.
-        sensor_context = sensor.GetMyContextFromRoot(diagram.CreateDefaultContext())
+        # A new time invalidates the image: every Eval below renders, as in a simulation.
+        context.SetTime(0.02 * (k + 1))
         t0 = time.perf_counter()
-        rgb = port.Eval(sensor_context).data[:, :, :3]
+        rendered = port.Eval(sensor_context).data
         render_ms.append(1e3 * (time.perf_counter() - t0))
         t0 = time.perf_counter()
-        process_frame(rgb, warp, config.noise_sigma, sample_rng(config.seed, k))
+        process_frame(rendered, warp, config.noise_sigma, sample_rng(config.seed, k))
         post_ms.append(1e3 * (time.perf_counter() - t0))
     result = {
         "render_ms": float(np.median(render_ms)),

@@ -74,10 +74,25 @@ def edge_position_noise_px(
     Measured by running `search_row_edges` itself on `trials` noisy synthetic rows (fixed
     seed, so deterministic): Canny's closed form sigma_n / h * sqrt(3 sqrt(pi) s / 4)
     underestimates the discrete estimator by about 1.5x. Use it for `point_noise_px`.
+    Memoized (a pure function of its arguments; each sensor build asks for it).
     """
+    config = config or VisionConfig()
+    key = (float(image_noise_sigma), float(contrast), repr(config), kind, int(trials))
+    if key not in _EDGE_NOISE:
+        if len(_EDGE_NOISE) >= 64:
+            _EDGE_NOISE.pop(next(iter(_EDGE_NOISE)))
+        _EDGE_NOISE[key] = _measure_edge_noise(image_noise_sigma, contrast, config, kind, trials)
+    return _EDGE_NOISE[key]
+
+
+_EDGE_NOISE: dict[tuple, float] = {}
+
+
+def _measure_edge_noise(
+    image_noise_sigma: float, contrast: float, config: VisionConfig, kind: str, trials: int
+) -> float:
     from systems.vision import search_row_edges
 
-    config = config or VisionConfig()
     if image_noise_sigma <= 0.0:
         return 0.0
     if contrast <= 0.0:
@@ -128,6 +143,15 @@ def project_line(points_W: np.ndarray, X_WC: RigidTransform, model: CameraModel)
     return out
 
 
+def project_lines(
+    lines_W: Sequence[np.ndarray], X_WC: RigidTransform, model: CameraModel
+) -> list[np.ndarray]:
+    """`project_line` of several polylines in one projection (the same points, one call)."""
+    lines_W = [np.asarray(p, dtype=float).reshape(-1, 3) for p in lines_W]
+    uv = project_line(np.vstack(lines_W), X_WC, model)
+    return np.split(uv, np.cumsum([len(p) for p in lines_W])[:-1])
+
+
 def sense_lines(
     lines_W: Sequence[np.ndarray | tuple[np.ndarray, np.ndarray]],
     X_WC_true: RigidTransform,
@@ -158,7 +182,7 @@ def sense_lines(
         if line is None:
             edges = []
         elif isinstance(line, tuple):
-            edges = [project_line(e, X_WC_true, true_model) for e in line]
+            edges = project_lines(line, X_WC_true, true_model)
         else:
             edges = [project_line(line, X_WC_true, true_model)]
         cols = columns_at_rows(expected_px[i] if i < len(expected_px) else None, rows)

@@ -23,9 +23,16 @@ as on a real arm. The control law is in pure functions so tests can call it dire
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
 
 from systems.interfaces import NUM_JOINTS
 
@@ -96,7 +103,7 @@ def interpolated_reference(buffer: np.ndarray, alpha: float) -> np.ndarray:
     The segment from q_c(k-D-1) to q_c(k-D) runs over the cycle that starts at the latch
     of q_c(k): a command latched at t_k starts to move the reference at t_(k+D).
     """
-    alpha = float(np.clip(alpha, 0.0, 1.0))
+    alpha = min(max(float(alpha), 0.0), 1.0)
     return (1.0 - alpha) * buffer[-1] + alpha * buffer[-2]
 
 
@@ -127,7 +134,7 @@ def position_loop(
         - disturbance
     )
     if effort_limit is not None:
-        tau = np.clip(tau, -effort_limit, effort_limit)
+        tau = _clip(tau, effort_limit)
     return tau, v_ref
 
 
@@ -135,8 +142,13 @@ def reference_speed(q_ref, q, position_gain: float, v_max=None) -> np.ndarray:
     """The position loop's output: Kp (q_ref - q), clipped to +-v_max."""
     v_ref = position_gain * (np.asarray(q_ref, dtype=float) - np.asarray(q, dtype=float))
     if v_max is not None:
-        v_ref = np.clip(v_ref, -v_max, v_max)
+        v_ref = _clip(v_ref, v_max)
     return v_ref
+
+
+def _clip(x: np.ndarray, limit) -> np.ndarray:
+    """np.clip(x, -limit, limit) without its per-call overhead (1 kHz loop)."""
+    return np.minimum(np.maximum(x, -limit), limit)
 
 
 def predict_velocity(v, tau, gravity_torque, inertia_diag, dt: float) -> np.ndarray:
@@ -229,6 +241,8 @@ class IndustrialController(LeafSystem):
             self._v_max[local] = a.joint().velocity_upper_limits()[0]
         self._position_gain = 1.0 / config.time_constant_s
         self._velocity_gain = config.velocity_bandwidth_rad_s
+        self._v_limit = self._v_max if config.limit_speed else None
+        self._torque_limit = self._effort_limit if config.limit_torque else None
 
         rows = config.dead_time_cycles + 2
         self._rows = rows
@@ -238,6 +252,16 @@ class IndustrialController(LeafSystem):
         self._v_predicted_index = self.DeclareDiscreteState(NUM_JOINTS)
         self._q_c_port = self.DeclareVectorInputPort("q_c", NUM_JOINTS)
         self._state_port = self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
+        # Holding torque and diagonal inertia depend on q only: computed once per plant
+        # state, shared by the torque (evaluated twice per plant step) and the observer.
+        self._model_cache = self.DeclareCacheEntry(
+            "model_terms",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make((np.zeros(NUM_JOINTS), np.ones(NUM_JOINTS))),
+                calc=self._calc_model_terms,
+            ),
+            prerequisites_of_calc={self._state_port.ticket()},
+        )
         self._torque_port = self.DeclareVectorOutputPort(
             "torque",
             NUM_JOINTS,
@@ -288,9 +312,8 @@ class IndustrialController(LeafSystem):
         discrete_state.set_value(self._latch_time_index, [context.get_time()])
 
     def _observe(self, context: Context, discrete_state: DiscreteValues) -> None:
-        x = self._state_port.Eval(context)
-        q, v = x[:NUM_JOINTS], x[NUM_JOINTS:]
-        holding, inertia = self._model_terms(q)
+        v = self._state_port.Eval(context)[NUM_JOINTS:]
+        holding, inertia = self._model_cache.Eval(context)
         disturbance = observer_update(
             context.get_discrete_state(self._disturbance_index).value(),
             v,
@@ -309,7 +332,7 @@ class IndustrialController(LeafSystem):
 
     def reference(self, context: Context) -> np.ndarray:
         """The fine-interpolated joint reference at the context's time."""
-        t_latch = context.get_discrete_state(self._latch_time_index).value()[0]
+        t_latch = context.get_discrete_state(self._latch_time_index).get_value()[0]
         alpha = (context.get_time() - t_latch) / self._period
         return interpolated_reference(self._buffer(context), alpha)
 
@@ -328,20 +351,22 @@ class IndustrialController(LeafSystem):
             holding = np.zeros(NUM_JOINTS)
         return holding, inertia
 
+    def _calc_model_terms(self, context: Context, value: AbstractValue) -> None:
+        value.set_value(self._model_terms(self._state_port.Eval(context)[:NUM_JOINTS]))
+
     def _calc_torque(self, context: Context, output: BasicVector) -> None:
         x = self._state_port.Eval(context)
-        q, v = x[:NUM_JOINTS], x[NUM_JOINTS:]
-        holding, inertia = self._model_terms(q)
+        holding, inertia = self._model_cache.Eval(context)
         tau, _ = position_loop(
             self.reference(context),
-            q,
-            v,
+            x[:NUM_JOINTS],
+            x[NUM_JOINTS:],
             inertia,
             holding,
             self._position_gain,
             self._velocity_gain,
-            v_max=self._v_max if self._config.limit_speed else None,
-            effort_limit=self._effort_limit if self._config.limit_torque else None,
+            v_max=self._v_limit,
+            effort_limit=self._torque_limit,
             disturbance=context.get_discrete_state(self._disturbance_index).value(),
         )
         output.SetFromVector(tau[self._actuator_v])

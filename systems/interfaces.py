@@ -7,6 +7,7 @@ one place is what makes the slots of DESIGN.md §2 swappable.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,8 +17,32 @@ from pydrake.math import RigidTransform
 NUM_JOINTS = 6
 
 
+class ImmutableValue:
+    """Mixin for frozen value objects on abstract ports and in abstract state.
+
+    Drake clones abstract values with ``copy.deepcopy`` on every state copy; a value
+    that is never mutated (arrays included) can share itself instead of being copied.
+    """
+
+    __slots__ = ()
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+def _horner(coefficients: tuple[float, ...], x: float) -> float:
+    """np.polyval for one float, in the same order of operations (the same result)."""
+    y = 0.0
+    for c in coefficients:
+        y = y * x + c
+    return y
+
+
 @dataclass(frozen=True)
-class LinePolynomial:
+class LinePolynomial(ImmutableValue):
     """One image line as eq. (5): xi = f(eta), in normalized (rectified) coordinates.
 
     ``coefficients`` are numpy.polyval order (highest power first). The fit is only
@@ -29,17 +54,27 @@ class LinePolynomial:
     eta_max: float
 
     def xi(self, eta):
+        if isinstance(eta, float):
+            return _horner(self._scalar_coefficients[0], float(eta))
         return np.polyval(self.coefficients, eta)
 
     def dxi_deta(self, eta):
+        if isinstance(eta, float):
+            return _horner(self._scalar_coefficients[1], float(eta))
         return np.polyval(np.polyder(self.coefficients), eta)
+
+    @functools.cached_property
+    def _scalar_coefficients(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The coefficients and those of the derivative as floats (for scalar eta)."""
+        c = np.asarray(self.coefficients)
+        return tuple(float(v) for v in c), tuple(float(v) for v in np.polyder(c))
 
     def covers(self, eta, margin: float = 0.0) -> bool:
         return self.eta_min - margin <= eta <= self.eta_max + margin
 
 
 @dataclass(frozen=True)
-class LineObservation:
+class LineObservation(ImmutableValue):
     """What the vision system found of one line in one image."""
 
     valid: bool
@@ -51,7 +86,7 @@ class LineObservation:
 
 
 @dataclass(frozen=True)
-class LineMeasurement:
+class LineMeasurement(ImmutableValue):
     """The output of a vision system for one image (DESIGN.md §4.4).
 
     ``exposure_time`` is the time stamp the system believes (it carries the
@@ -86,7 +121,7 @@ def empty_measurement() -> LineMeasurement:
 
 
 @dataclass(frozen=True)
-class StampedImage:
+class StampedImage(ImmutableValue):
     """A camera frame as the vision system receives it (after lens and noise).
 
     ``exposure_time`` is the stamp (true instant + jitter); ``q_a`` and ``v_a`` are the

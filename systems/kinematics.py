@@ -68,6 +68,8 @@ _SIGN = tuple(OPW_SIGN.tolist())
 _OFFSET = tuple(OPW_OFFSET.tolist())
 _QMIN = tuple(Q_MIN.tolist())
 _QMAX = tuple(Q_MAX.tolist())
+_LIMITS = tuple(zip(_QMIN, _QMAX, strict=True))
+_SIGN_OFFSET = tuple(zip(_SIGN, _OFFSET, strict=True))
 _SINGULAR_SIN5 = 1e-10
 # R_6F: flange in link6 (rpy (0, 90°, 0)).
 _R_6F = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -130,10 +132,6 @@ def jacobian(q, X_FT: RigidTransform = X_FT) -> np.ndarray:
     J[:3] = axes.T
     J[3:] = np.cross(axes, p_BT - np.array(p[:6])).T
     return J
-
-
-def _wrap_pi(a: float) -> float:
-    return a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
 
 
 def _acos_or_none(x: float) -> float | None:
@@ -199,7 +197,11 @@ def _ik_raw(R: list[list[float]], p: list[float]) -> tuple[list[list[float]], fl
             theta6 = math.atan2(m10, m00)
         for t4, t5, t6 in ((theta4, theta5, theta6), (theta4 + math.pi, -theta5, theta6 - math.pi)):
             theta = (theta1, theta2, theta3, t4, t5, t6)
-            sols.append([_wrap_pi(_SIGN[i] * (theta[i] - _OFFSET[i])) for i in range(6)])
+            sol = []
+            for th, (sign, offset) in zip(theta, _SIGN_OFFSET, strict=True):
+                a = sign * (th - offset)
+                sol.append(a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI))  # to [-pi, pi)
+            sols.append(sol)
     return sols, s1, s2
 
 
@@ -230,10 +232,18 @@ def solve_ik(X_BT: RigidTransform, q_seed, X_FT: RigidTransform = X_FT) -> np.nd
     A4 keeps the seed's value. Raises IkError naming the reach or the violated joint.
     """
     X_BF = X_BT @ X_FT.inverse()
-    sols, s1, s2 = _ik_raw(*_as_Rp(X_BF))
+    R, p = _as_Rp(X_BF)
+    return solve_flange_ik(R, p, q_seed)
+
+
+def solve_flange_ik(R_BF, p_BF, q_seed) -> np.ndarray:
+    """`solve_ik` for the flange pose given as nested lists (R_BF rows, p_BF); fast path."""
+    sols, s1, s2 = _ik_raw(R_BF, p_BF)
     if not sols:
+        X_BF = RigidTransform(RotationMatrix(np.array(R_BF)), np.array(p_BF))
         raise IkError(_reach_message(X_BF, s1, s2))
     seed = [float(x) for x in q_seed]
+    seed_limits = tuple(zip(seed, _LIMITS, strict=True))
     best, best_d = None, math.inf
     nearest_bad, nearest_bad_d = None, math.inf
     for sol in sols:
@@ -243,20 +253,22 @@ def solve_ik(X_BT: RigidTransform, q_seed, X_FT: RigidTransform = X_FT) -> np.nd
         q = []
         d = 0.0
         violation = None
-        for i in range(6):
-            lo, hi = _QMIN[i], _QMAX[i]
-            v = sol[i] + _TWO_PI * round((seed[i] - sol[i]) / _TWO_PI)
+        for i, (raw, (s_i, (lo, hi))) in enumerate(zip(sol, seed_limits, strict=True)):
+            v = raw + _TWO_PI * round((s_i - raw) / _TWO_PI)
             if v > hi:
                 v -= _TWO_PI
             elif v < lo:
                 v += _TWO_PI
             if not lo <= v <= hi:
-                raw = sol[i]
                 if violation is None:
                     violation = (i, raw)
                 v = raw
             q.append(v)
-            d += (v - seed[i]) ** 2
+            d += (v - s_i) ** 2
+            if d >= best_d:
+                break  # cannot beat the best valid branch (nearest_bad is then unused)
+        if d >= best_d:
+            continue
         if violation is None:
             if d < best_d:
                 best, best_d = q, d

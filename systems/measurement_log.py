@@ -8,6 +8,18 @@ from pydrake.systems.framework import LeafSystem
 from systems.interfaces import LineMeasurement, empty_measurement
 
 
+class MeasurementHistory(tuple):
+    """An immutable tuple of immutable measurements: Drake's state copies share it."""
+
+    __slots__ = ()
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+
 class MeasurementLogger(LeafSystem):
     """Keeps every distinct measurement (by sequence number) in its abstract state.
 
@@ -18,7 +30,7 @@ class MeasurementLogger(LeafSystem):
     def __init__(self, period_s: float):
         super().__init__()
         self.DeclareAbstractInputPort("line_measurement", AbstractValue.Make(empty_measurement()))
-        self._log_index = self.DeclareAbstractState(AbstractValue.Make(()))
+        self._log_index = self.DeclareAbstractState(AbstractValue.Make(MeasurementHistory()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._record)
 
     def _record(self, context, state) -> None:
@@ -26,7 +38,9 @@ class MeasurementLogger(LeafSystem):
         history = context.get_abstract_state(self._log_index).get_value()
         if measurement.sequence < 0 or (history and history[-1].sequence == measurement.sequence):
             return
-        state.get_mutable_abstract_state(self._log_index).set_value((*history, measurement))
+        state.get_mutable_abstract_state(self._log_index).set_value(
+            MeasurementHistory((*history, measurement))
+        )
 
     def measurements(self, context) -> tuple[LineMeasurement, ...]:
         """The recorded history; ``context`` is this system's context."""

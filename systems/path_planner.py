@@ -36,7 +36,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from systems.interfaces import NUM_JOINTS, LineMeasurement, empty_measurement
+from systems import kinematics
+from systems.interfaces import NUM_JOINTS, ImmutableValue, LineMeasurement, empty_measurement
 from systems.planner_math import (
     CorrectionPolynomials,
     CorrectionResult,
@@ -117,7 +118,7 @@ FADING = "fading"  # stale: fading to the reference path
 
 
 @dataclass(frozen=True)
-class Plan:
+class Plan(ImmutableValue):
     """The planner's state after step ``step``: its outputs and its memory."""
 
     step: int
@@ -137,14 +138,10 @@ class Plan:
 
 def default_ik(X_FT: RigidTransform) -> IkFunction:
     """The KR6's closed-form IK (systems.kinematics) with the tool X_FT."""
-    from systems import kinematics
-
     return lambda X_BT, q_seed: kinematics.solve_ik(X_BT, q_seed, X_FT)
 
 
 def _ik_errors():
-    from systems import kinematics
-
     return (kinematics.IkError,)
 
 
@@ -153,7 +150,7 @@ def rate_limit_chain(start: np.ndarray, targets: np.ndarray, max_step: float) ->
     out = np.empty_like(targets)
     prev = np.asarray(start, dtype=float)
     for i, target in enumerate(targets):
-        prev = prev + np.clip(target - prev, -max_step, max_step)
+        prev = prev + np.minimum(np.maximum(target - prev, -max_step), max_step)
         out[i] = prev
     return out
 
@@ -180,6 +177,10 @@ class _HorizonPlanner(LeafSystem):
         self._T = float(interface_period_s)
         self._q_initial = np.asarray(q_initial, dtype=float).reshape(NUM_JOINTS)
         self._ik = ik if ik is not None else default_ik(X_FT)
+        # The default IK runs on stacked 4x4 matrices (no RigidTransform per step).
+        self._flange_ik = ik is None
+        self._M_BW = self._X_BW.GetAsMatrix4()
+        self._M_TF = X_FT.inverse().GetAsMatrix4()
         self._ik_error_types = (ValueError, *_ik_errors())
         self.DeclareAbstractInputPort("line_measurement", AbstractValue.Make(empty_measurement()))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(self._initial_state()))
@@ -258,15 +259,26 @@ class _HorizonPlanner(LeafSystem):
             seed = state.q_d[min(1, self._n_d)]
         else:
             seed = state.q_d[0]
+        corrections = np.asarray(corrections, dtype=float)
+        M_WD = self._path.pose_matrices(times)
+        M_WD[:, :3, 3] += M_WD[:, :3, 0] * corrections[:, :1] + M_WD[:, :3, 2] * corrections[:, 1:]
+        X_WD0 = RigidTransform(M_WD[0])
         q = np.empty((len(times), NUM_JOINTS))
         failures = 0
-        X_WD0 = None
-        for i, (t, c) in enumerate(zip(times, corrections, strict=True)):
-            X_WD = self._path.pose(t) @ RigidTransform([c[0], 0.0, c[1]])
-            if i == 0:
-                X_WD0 = X_WD
+        if self._flange_ik:
+            flange = (self._M_BW @ M_WD @ self._M_TF).tolist()
+            for i, M_BF in enumerate(flange):
+                R_BF = [row[:3] for row in M_BF[:3]]
+                p_BF = [M_BF[0][3], M_BF[1][3], M_BF[2][3]]
+                try:
+                    seed = kinematics.solve_flange_ik(R_BF, p_BF, seed)
+                except self._ik_error_types:
+                    failures += 1  # hold the previous joint positions
+                q[i] = seed
+            return q, X_WD0, failures
+        for i, M in enumerate(M_WD):
             try:
-                seed = np.asarray(self._ik(self._X_BW @ X_WD, seed), dtype=float)
+                seed = np.asarray(self._ik(self._X_BW @ RigidTransform(M), seed), dtype=float)
             except self._ik_error_types:
                 failures += 1  # hold the previous joint positions
             q[i] = seed

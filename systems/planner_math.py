@@ -10,13 +10,14 @@ tcp pose in the reference frame, eq. (3).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
 from pydrake.math import RigidTransform
 
-from systems.interfaces import LinePolynomial
+from systems.interfaces import ImmutableValue, LinePolynomial
 
 
 class SolveFailure(StrEnum):
@@ -125,24 +126,30 @@ def _finish(T, polys, xi, eta, z, p_RN, iterations, residual, failure, detail, o
     return CorrectionResult(True, float(x_d), float(z_d), xi, eta, z, iterations, residual)
 
 
+def _condition_number(J: np.ndarray) -> float:
+    """np.linalg.cond(J) (2-norm; inf when singular) without its per-call overhead."""
+    s = np.linalg.svd(J, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0.0 else math.inf
+
+
 def _newton(residual_and_jacobian, u0, opts):
     """Newton's method. Returns (u, iterations, residual_norm, failure, detail)."""
     u = np.array(u0, dtype=float)
     r, J = residual_and_jacobian(u)
-    norm = float(np.max(np.abs(r)))
+    norm = float(np.abs(r).max())
     iterations = 0
     while norm > opts.tolerance:
         if iterations >= opts.max_iterations:
             return u, iterations, norm, SolveFailure.NO_CONVERGENCE, f"after {iterations}"
-        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(r))):
+        if not (np.isfinite(J).all() and np.isfinite(r).all()):
             return u, iterations, norm, SolveFailure.NOT_FINITE, ""
-        cond = np.linalg.cond(J)
+        cond = _condition_number(J)
         if not cond < opts.max_condition:
             return u, iterations, norm, SolveFailure.SINGULAR, f"condition {cond:.3g}"
         u = u - np.linalg.solve(J, r)
         iterations += 1
         r, J = residual_and_jacobian(u)
-        norm = float(np.max(np.abs(r)))
+        norm = float(np.abs(r).max())
     return u, iterations, norm, SolveFailure.NONE, ""
 
 
@@ -283,7 +290,7 @@ def accel_limited_step(
 
 
 @dataclass(frozen=True)
-class CorrectionPolynomials:
+class CorrectionPolynomials(ImmutableValue):
     """Corrections (x_d, z_d) over time as polynomials, the paper's horizon trick (§4).
 
     Time enters as tau = (t - t0) / scale. Outside [t_lo, t_hi] (where it was fitted) the

@@ -100,6 +100,11 @@ def _smooth_step_derivative(x):
     return 30.0 * x**2 * (1.0 - x) ** 2
 
 
+def _rotation_WR(c: float, s: float, sign: float) -> np.ndarray:
+    """R_WR at polar angle (cos, sin): columns x = y × z, y = sign (-s, c, 0), z = (0, 0, -1)."""
+    return np.array([[-sign * c, -sign * s, 0.0], [-sign * s, sign * c, 0.0], [0.0, 0.0, -1.0]])
+
+
 class ReferencePath:
     """The reference tcp pose X_WR(t) (paper's T_r) and its arc length, speed, joints."""
 
@@ -152,6 +157,8 @@ class ReferencePath:
 
     def arc_length(self, t):
         """Distance travelled along the arc at time t (scalar or array), m."""
+        if isinstance(t, (float, int, np.floating, np.integer)):
+            return self._arc_length_scalar(float(t))
         t = np.asarray(t, dtype=float)
         V, T = self._config.speed_m_s, self._config.ramp_s
         # By symmetry the slow-down mirrors the speed-up about the path's midpoint.
@@ -161,6 +168,20 @@ class ReferencePath:
         first = np.where(u <= 0.0, 0.0, first)
         s = np.where(late, self._length - first, first)
         return float(s) if s.ndim == 0 else s
+
+    def _arc_length_scalar(self, t: float) -> float:
+        """`arc_length` of one time with floats only (the planner calls it ~2000 times/s)."""
+        V, T = self._config.speed_m_s, self._config.ramp_s
+        late = t > 0.5 * self._duration
+        u = (self._duration - t if late else t) - self._t_move
+        if u <= 0.0:
+            first = 0.0
+        elif u < T:
+            x = min(u / T, 1.0)
+            first = V * T * (x**4 * (2.5 - 3.0 * x + x**2))
+        else:
+            first = 0.5 * V * T + V * (u - T)
+        return self._length - first if late else first
 
     def speed(self, t):
         """Tangential tcp speed at time t, m/s."""
@@ -185,7 +206,10 @@ class ReferencePath:
 
     def angle(self, t):
         """Polar angle of the tcp about the circle's centre, rad (unwrapped)."""
-        return self._theta0 + self._sign * np.asarray(self.arc_length(t)) / self._config.radius
+        s = self.arc_length(t)
+        if isinstance(s, float):
+            return self._theta0 + self._sign * s / self._config.radius
+        return self._theta0 + self._sign * np.asarray(s) / self._config.radius
 
     def positions(self, times) -> np.ndarray:
         """Tcp positions p_WR at the times, (N, 3)."""
@@ -201,12 +225,30 @@ class ReferencePath:
 
     def pose(self, t: float) -> RigidTransform:
         """X_WR(t), the paper's T_r: y tangent (motion), z down, x = y × z."""
-        theta = float(self.angle(float(t)))
-        y = self._sign * np.array([-math.sin(theta), math.cos(theta), 0.0])
-        z = np.array([0.0, 0.0, -1.0])
-        x = np.cross(y, z)
-        R_WR = RotationMatrix(np.column_stack([x, y, z]))
-        return RigidTransform(R_WR, self.positions([t])[0])
+        theta = self.angle(float(t))
+        c, s = math.cos(theta), math.sin(theta)
+        r, sign = self._config.radius, self._sign
+        return RigidTransform(
+            RotationMatrix(_rotation_WR(c, s, sign)),
+            [self._center[0] + r * c, self._center[1] + r * s, self._center[2]],
+        )
+
+    def pose_matrices(self, times) -> np.ndarray:
+        """X_WR at the times as homogeneous 4x4 matrices, (N, 4, 4) (see `pose`)."""
+        theta = np.atleast_1d(self.angle(np.asarray(times, dtype=float)))
+        c, s = np.cos(theta), np.sin(theta)
+        r, sign = self._config.radius, self._sign
+        X = np.zeros((len(theta), 4, 4))
+        X[:, 0, 0] = -sign * c
+        X[:, 1, 0] = -sign * s
+        X[:, 0, 1] = -sign * s
+        X[:, 1, 1] = sign * c
+        X[:, 2, 2] = -1.0
+        X[:, 0, 3] = self._center[0] + r * c
+        X[:, 1, 3] = self._center[1] + r * s
+        X[:, 2, 3] = self._center[2]
+        X[:, 3, 3] = 1.0
+        return X
 
     def poses(self, times) -> list[RigidTransform]:
         return [self.pose(t) for t in np.atleast_1d(np.asarray(times, dtype=float))]

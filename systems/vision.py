@@ -379,7 +379,8 @@ def _step_contrast(row: np.ndarray, i: int) -> float:
     right = row[min(n - 1, i + 2) : min(n, i + 5)]
     if len(left) == 0 or len(right) == 0:
         return 0.0
-    return float(np.mean(right) - np.mean(left))
+    # np.mean's own arithmetic (np.add.reduce, then / n) without its wrapper (~200 calls/image).
+    return float(np.add.reduce(right) / len(right) - np.add.reduce(left) / len(left))
 
 
 def search_row_edges(
@@ -502,12 +503,23 @@ def detect_lines(
 # Eq. (5): the line polynomial.
 
 
+def _compose_affine(coefficients: np.ndarray, a: float, b: float) -> np.ndarray:
+    """Coefficients of p(a x + b): Horner's scheme with np.convolve, the arithmetic of
+    ``np.poly1d(p)(np.poly1d([a, b]))`` without its object overhead."""
+    kernel = np.array([a, b])
+    y = np.array([coefficients[0]], dtype=float)
+    for c in coefficients[1:]:
+        y = np.convolve(y, kernel)
+        y[-1] += c
+    return y
+
+
 def _polyfit(eta: np.ndarray, xi: np.ndarray, deg: int) -> np.ndarray:
     """Least squares in a centred, scaled variable (well conditioned), returned in eta."""
     scale = max(float(np.ptp(eta)), 1e-9)
     centre = float(np.mean(eta))
-    poly_s = np.poly1d(np.polyfit((eta - centre) / scale, xi, deg))
-    coefficients = np.atleast_1d(poly_s(np.poly1d([1.0 / scale, -centre / scale])).coeffs)
+    coefficients_s = np.polyfit((eta - centre) / scale, xi, deg)
+    coefficients = _compose_affine(coefficients_s, 1.0 / scale, -centre / scale)
     if len(coefficients) < deg + 1:
         coefficients = np.concatenate([np.zeros(deg + 1 - len(coefficients)), coefficients])
     return coefficients
@@ -748,7 +760,29 @@ def tool_mask_from_box(
 
 
 def default_tool_mask(model: CameraModel, X_TC: RigidTransform) -> np.ndarray:
-    """Where the KR6's tool covers the image (constant: camera and tool are both on the tcp)."""
+    """Where the KR6's tool covers the image (constant: camera and tool are both on the tcp).
+
+    Memoized per camera model and mount (about 1 s of ray casting; sweeps rebuild the same
+    camera for every run); returns a fresh copy.
+    """
+    key = (
+        model.K.tobytes(),
+        np.asarray(model.dist, dtype=float).tobytes(),
+        model.width,
+        model.height,
+        X_TC.GetAsMatrix34().tobytes(),
+    )
+    if key not in _TOOL_MASKS:
+        if len(_TOOL_MASKS) >= 8:
+            _TOOL_MASKS.pop(next(iter(_TOOL_MASKS)))
+        _TOOL_MASKS[key] = _compute_default_tool_mask(model, X_TC)
+    return _TOOL_MASKS[key].copy()
+
+
+_TOOL_MASKS: dict[tuple, np.ndarray] = {}
+
+
+def _compute_default_tool_mask(model: CameraModel, X_TC: RigidTransform) -> np.ndarray:
     mask = np.zeros((model.height, model.width), dtype=bool)
     rays = pixel_rays(model)
     for a, b, r in DEFAULT_TOOL_CAPSULES_T:

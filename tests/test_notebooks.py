@@ -1,6 +1,6 @@
 """The notebooks run top to bottom, shortened (TILTRACK_NOTEBOOK_SHORT=1), in a tmp folder.
 
-Each test executes one notebook with nbclient in a python3 kernel of this interpreter, fails
+Each test executes one notebook with nbclient in a kernel of this interpreter, fails
 on any cell error, and then checks numbers the notebook computed (read back from the kernel)
 and the files it wrote.
 """
@@ -10,13 +10,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import sys
 from pathlib import Path
 
 import nbformat
 import pytest
-from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+from jupyter_client import AsyncKernelManager
+from jupyter_client.kernelspec import KernelSpecManager
 from nbclient import NotebookClient
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
@@ -25,28 +25,38 @@ TIMEOUT_S = 240
 pytestmark = pytest.mark.slow
 
 
-def _kernel_name() -> str:
-    """'python3' when its spec exists (ipykernel installs it into the venv), else install it."""
-    try:
-        KernelSpecManager().get_kernel_spec("python3")
-    except NoSuchKernel:
-        from ipykernel.kernelspec import install
+@pytest.fixture(scope="module")
+def kernel_specs(tmp_path_factory) -> KernelSpecManager:
+    """A 'python3' kernel spec that runs THIS interpreter, whatever else is registered.
 
-        install(prefix=sys.prefix)
-    return "python3"
+    ipykernel's wheel installs a 'python3' spec into the venv, but a user-level spec of the
+    same name (~/.local/share/jupyter) would win the lookup and could run another Python.
+    """
+    root = tmp_path_factory.mktemp("kernels")
+    spec_dir = root / "python3"
+    spec_dir.mkdir()
+    spec = {
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "Python 3 (tiltrack tests)",
+        "language": "python",
+    }
+    (spec_dir / "kernel.json").write_text(json.dumps(spec))
+    return KernelSpecManager(kernel_dirs=[str(root)])
 
 
 class Executed:
     """An executed notebook whose kernel is still alive, to read variables back."""
 
-    def __init__(self, name: str, cwd: Path):
+    def __init__(self, name: str, cwd: Path, kernel_specs: KernelSpecManager):
         self.path = NOTEBOOKS / name
-        self.cwd = cwd
         self.nb = nbformat.read(self.path, as_version=4)
+        kernel_name = self.nb.metadata["kernelspec"]["name"]
+        km = AsyncKernelManager(kernel_name=kernel_name, kernel_spec_manager=kernel_specs)
         self.client = NotebookClient(
             self.nb,
+            km=km,
             timeout=TIMEOUT_S,
-            kernel_name=_kernel_name(),
+            kernel_name=kernel_name,
             resources={"metadata": {"path": str(cwd)}},
         )
 
@@ -70,11 +80,6 @@ class Executed:
         return json.loads(text)
 
 
-@pytest.fixture
-def workdir(tmp_path):
-    return tmp_path
-
-
 def test_notebooks_are_committed_without_outputs():
     for path in sorted(NOTEBOOKS.glob("*.ipynb")):
         nb = nbformat.read(path, as_version=4)
@@ -86,16 +91,20 @@ def test_notebooks_are_committed_without_outputs():
     assert len(list(NOTEBOOKS.glob("*.ipynb"))) == 4
 
 
-def test_01_build_the_diagram(workdir):
-    with Executed("01_build_the_diagram.ipynb", workdir) as nb:
+def test_01_build_the_diagram(tmp_path, kernel_specs):
+    workdir = tmp_path
+    with Executed("01_build_the_diagram.ipynb", workdir, kernel_specs) as nb:
         systems = nb.value("[s.get_name() for s in diagram.GetSystems()]")
         edges = nb.value("ns.connections(diagram)")
         h_mean = nb.value("result.metrics['path_error_mm']['horizontal']['mean']")
         image_shape = nb.value("list(image.data.shape)")
+        kernel_python = nb.value("__import__('sys').executable")
+    assert kernel_python == sys.executable
     for name in ("station", "camera_sampler", "vision", "planner", "feedforward"):
         assert name in systems
     assert ["feedforward", "q_c", "station", "q_c"] in edges
-    assert image_shape == [288, 768, 4]
+    # The ideal render: the 768 x 288 sensor plus a margin for the lens distortion warp.
+    assert 288 <= image_shape[0] < 400 and 768 <= image_shape[1] < 900
     assert 0.0 < h_mean < 5.0
     out = workdir / "notebook_out" / "01_build_the_diagram"
     recording = out / "recording.html"
@@ -105,8 +114,9 @@ def test_01_build_the_diagram(workdir):
     assert json.loads((out / "run" / "metrics.json").read_text())["method"] == "predictive-ff"
 
 
-def test_02_paper_tables(workdir):
-    with Executed("02_paper_tables.ipynb", workdir) as nb:
+def test_02_paper_tables(tmp_path, kernel_specs):
+    workdir = tmp_path
+    with Executed("02_paper_tables.ipynb", workdir, kernel_specs) as nb:
         results = nb.value("results")
         markdown = nb.value("markdown")
     table_2 = results["Table 2 (cable, 0.7 m/s)"]
@@ -134,8 +144,9 @@ def test_02_paper_tables(workdir):
     assert json.loads((workdir / "notebook_out" / "02_paper_tables" / "tables.json").read_text())
 
 
-def test_03_swapping_subsystems(workdir):
-    with Executed("03_swapping_subsystems.ipynb", workdir) as nb:
+def test_03_swapping_subsystems(tmp_path, kernel_specs):
+    workdir = tmp_path
+    with Executed("03_swapping_subsystems.ipynb", workdir, kernel_specs) as nb:
         sensors = nb.value("{k: r.metrics for k, r in sensor_results.items()}")
         planners = nb.value("{k: r.metrics for k, r in planner_results.items()}")
         ff = nb.value("{k: r.metrics for k, r in ff_results.items()}")
@@ -156,15 +167,17 @@ def test_03_swapping_subsystems(workdir):
     }
 
 
-def test_04_studies(workdir):
-    with Executed("04_studies.ipynb", workdir) as nb:
+def test_04_studies(tmp_path, kernel_specs):
+    workdir = tmp_path
+    with Executed("04_studies.ipynb", workdir, kernel_specs) as nb:
         speed = nb.value("speed_study")
         v_max = nb.value("v_feasible")
         tilt = nb.value("tilt_study")
         noise = nb.value("noise_study")
-    failed = [row for row in speed if row["error"] is not None]
-    assert [row["value"] for row in failed] == [2.0]
-    assert "PathError" in failed[0]["error"] and "joint A" in failed[0]["error"]
+    # Only 2.0 m/s is refused before simulating (runs near the limit may stop: line lost).
+    refused = [row for row in speed if (row["error"] or "").startswith("PathError")]
+    assert [row["value"] for row in refused] == [2.0]
+    assert "joint A" in refused[0]["error"]
     assert 0.7 < v_max < 2.0
     ok = [row for row in speed if row["error"] is None]
     assert len(ok) >= 2 and all(math.isfinite(row["mean_mm"]) for row in ok)
@@ -172,9 +185,3 @@ def test_04_studies(workdir):
         assert len(study) >= 3
         assert any(math.isfinite(row["mean_mm"]) for row in study)
     assert (workdir / "notebook_out" / "04_studies" / "studies.json").exists()
-
-
-def test_kernel_runs_this_interpreter():
-    """The kernel that executes the notebooks imports tiltrack from this environment."""
-    spec = KernelSpecManager().get_kernel_spec(_kernel_name())
-    assert spec.argv[0] in ("python", "python3", sys.executable) or shutil.which(spec.argv[0])

@@ -163,3 +163,24 @@ def test_local_workers_cli_with_failure_and_crash(tmp_path, capsys):
         assert row["error"].startswith("worker process died (exit code -11)")
     out = capsys.readouterr().out
     assert "[8/8]" in out and "4 failed" in out
+
+
+def test_sweep_of_the_real_experiment_records_an_unreachable_speed(tmp_path):
+    """The default runner (the closed loop with the geometric sensor): two speeds run, and a
+    speed beyond the joints' limits becomes an error row that names the joint."""
+    spec_path = tmp_path / "speed.yaml"
+    spec_path.write_text(
+        "name: speed\nscenario: cable\nmethods: [predictive-ff]\n"
+        "grid:\n  reference_path.speed_m_s: [0.5, 0.9, 2.5]\n"
+        "duration_s: 1.6\nsensor: geometric\n"
+    )
+    rows = run_sweep(load_spec(spec_path), tmp_path / "out", workers=2, progress=None)
+    assert len(rows) == 3
+    by_speed = {float(r["reference_path.speed_m_s"]): r for r in rows}
+    for speed in (0.5, 0.9):
+        row = by_speed[speed]
+        assert row["status"] == "ok", row["error"]
+        assert 0.0 < float(row["path_error_mm.horizontal.mean"]) < 1.0
+    failed = by_speed[2.5]
+    assert failed["status"] == "error" and "limit" in failed["error"]
+    assert len(read_csv(tmp_path / "out" / "results.csv")) == 3

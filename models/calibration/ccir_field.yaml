@@ -1,27 +1,28 @@
 image_width: 768
 image_height: 288
 K:
-- - 927.0828432678942
+- - 927.072267327306
   - 0.0
-  - 383.757025316691
+  - 383.4632811902285
 - - 0.0
-  - 463.5379610248053
-  - 143.25582035095036
+  - 463.5375822558125
+  - 143.49413003189363
 - - 0.0
   - 0.0
   - 1.0
 dist:
-- -0.12001917477793046
-- 0.04916740870000221
-- 0.0006352368839606001
-- -0.00044379077959680823
+- -0.11992463379207627
+- 0.04988250096682745
+- 0.0008067762651715229
+- -0.0005088588880163788
 - 0.0
 distortion_model: opencv (k1, k2, p1, p2, k3)
-rms_px: 0.09511568679282748
-views_used: 31
-views_total: 40
-source: tiltrack calibrate (rendered chessboard, true lens + noise)
+rms_px: 0.06665695920420037
+views_used: 187
+views_total: 200
+source: tiltrack calibrate (rendered charuco, true lens + noise)
+target: CharucoSpec(squares=(19, 13), square_m=0.02, marker_m=0.012, dictionary='DICT_4X4_250')
 views_seed: 3
 noise_sigma: 2.0
-check_rms_vs_true_px: 0.3712552646394861
-check_max_vs_true_px: 0.4528291305707179
+check_rms_vs_true_px: 0.03935910379784557
+check_max_vs_true_px: 0.05411608417247647

@@ -1,0 +1,336 @@
+"""`tiltrack bench`: wall time per simulated second of the closed loop, and where it goes.
+
+Two loops of the same scenario (default: the cable, predictive-ff): the full rendered one
+(RgbdSensor, lens, noise, vision) and the geometric-sensor one. Each is built with timers
+around the systems' callbacks (bench only: the classes are patched while the diagram is
+built, so the systems bind the timed callbacks) and simulated with visualization off.
+
+Parts, in seconds per simulated second (exclusive: a callback's time excludes the timed
+callbacks it triggers):
+
+- rendering: the camera sampler's update apart from the lens and noise (it evaluates the
+  RgbdSensor's image, i.e. renders);
+- distortion_noise: `systems.camera.process_frame`;
+- vision: the vision system, or the geometric sensor (projection + the vision's fit);
+- planner: the planner's plan cache and update (corrections, IK over the horizon);
+- feedforward: the feedforward controller's update;
+- plant_controller: the industrial controller's callbacks plus the MultibodyPlant's own
+  (C++) step, measured by simulating the loop's station alone (commands held) and
+  subtracting the controller's callbacks there;
+- other: the rest (Drake's event dispatch, loggers, the measurement log), by difference.
+
+The micro-benchmarks of the camera, vision and feedforward modules are included. Results
+are printed and written to ``--out``/bench.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from diagrams.builder import Experiment, build_experiment
+from diagrams.scenario import ScenarioError, load_scenario
+
+PARTS = (
+    "rendering",
+    "distortion_noise",
+    "vision",
+    "planner",
+    "feedforward",
+    "plant_controller",
+    "other",
+)
+LOOPS = ("rendered", "geometric")
+DEFAULT_OUT = Path("out") / "bench"
+
+
+class PartTimer:
+    """Exclusive wall time per part of wrapped callables (nested calls are subtracted)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self._stack: list[float] = []
+
+    def reset(self) -> None:
+        self.seconds = {}
+        self.calls = {}
+
+    def wrap(self, part: str, function: Callable) -> Callable:
+        @functools.wraps(function)
+        def timed(*args, **kwargs):
+            self._stack.append(0.0)
+            start = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - start
+                children = self._stack.pop()
+                self.seconds[part] = self.seconds.get(part, 0.0) + elapsed - children
+                self.calls[part] = self.calls.get(part, 0) + 1
+                if self._stack:
+                    self._stack[-1] += elapsed
+
+        return timed
+
+
+def _timed_callbacks() -> list[tuple[object, str, str]]:
+    """(class or module, attribute, part) of every callback the bench times."""
+    from systems import camera
+    from systems.camera import CameraSampler
+    from systems.feedforward import FeedforwardController
+    from systems.geometric_sensor import GeometricLineSensor
+    from systems.industrial_controller import IndustrialController
+    from systems.path_planner import _HorizonPlanner
+    from systems.vision import VisionSystem
+
+    return [
+        (CameraSampler, "_update", "rendering"),
+        (CameraSampler, "_output", "rendering"),
+        (camera, "process_frame", "distortion_noise"),
+        (VisionSystem, "_update", "vision"),
+        (VisionSystem, "_output", "vision"),
+        (GeometricLineSensor, "_capture", "vision"),
+        (GeometricLineSensor, "_publish", "vision"),
+        (GeometricLineSensor, "_capture_and_publish", "vision"),
+        (GeometricLineSensor, "_output", "vision"),
+        (_HorizonPlanner, "_calc_cache", "planner"),
+        (_HorizonPlanner, "_update", "planner"),
+        (FeedforwardController, "_update", "feedforward"),
+        (IndustrialController, "_calc_torque", "controller"),
+        (IndustrialController, "_calc_model_terms", "controller"),
+        (IndustrialController, "_observe", "controller"),
+        (IndustrialController, "_latch", "controller"),
+    ]
+
+
+@contextmanager
+def timed_systems(timer: PartTimer) -> Iterator[None]:
+    """While active, the callbacks of `_timed_callbacks` are wrapped by ``timer``.
+
+    Systems bind their methods when they are constructed (build the diagram inside); module
+    functions are looked up when called (simulate inside too).
+    """
+    saved = []
+    try:
+        for owner, name, part in _timed_callbacks():
+            original = vars(owner)[name]
+            saved.append((owner, name, original))
+            setattr(owner, name, timer.wrap(part, original))
+        yield
+    finally:
+        for owner, name, original in reversed(saved):
+            setattr(owner, name, original)
+
+
+def _simulate(experiment: Experiment, duration: float) -> tuple[float, Simulator]:
+    simulator = Simulator(experiment.diagram)
+    context = simulator.get_mutable_context()
+    experiment.station.set_initial_positions(context, experiment.q_initial)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start, simulator
+
+
+def _plant_seconds(experiment: Experiment, duration: float, timer: PartTimer) -> float:
+    """Wall time of the MultibodyPlant's own steps over ``duration``: the station alone,
+    commands held at the start, minus the (timed) controller callbacks."""
+    station = experiment.station
+    simulator = Simulator(station.diagram)
+    context = simulator.get_mutable_context()
+    plant_context = station.diagram.GetMutableSubsystemContext(station.plant, context)
+    station.plant.SetPositions(plant_context, station.kr6, experiment.q_initial)
+    station.diagram.GetInputPort("q_c").FixValue(context, experiment.q_initial)
+    simulator.Initialize()
+    timer.reset()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - start
+    return max(wall - timer.seconds.get("controller", 0.0), 0.0)
+
+
+def bench_loop(
+    scenario_name: str, sensor: str, method: str, duration: float
+) -> tuple[dict, Experiment, Simulator]:
+    """Build and simulate one loop with timed callbacks; seconds per simulated second.
+
+    Also returns the experiment and its simulator (at the end of the run)."""
+    overrides = {
+        "sensor": sensor,
+        "method": method,
+        "visualization.meshcat": False,
+        "simulation.duration_s": duration,
+    }
+    scenario = load_scenario(scenario_name, overrides)
+    timer = PartTimer()
+    with timed_systems(timer):
+        start = time.perf_counter()
+        experiment = build_experiment(scenario)
+        build_s = time.perf_counter() - start
+        timer.reset()
+        cpu_start = time.process_time()
+        wall, simulator = _simulate(experiment, duration)
+        cpu = time.process_time() - cpu_start
+        measured = dict(timer.seconds)
+        calls = dict(timer.calls)
+        plant = _plant_seconds(experiment, duration, timer)
+
+    seconds = {part: measured.get(part, 0.0) for part in PARTS[:-2]}
+    seconds["plant_controller"] = measured.get("controller", 0.0) + plant
+    attributed = sum(seconds.values())
+    seconds["other"] = max(wall - attributed, 0.0)
+    total = sum(seconds.values())
+    parts = {
+        part: {
+            "per_sim_s": seconds[part] / duration,
+            "share": seconds[part] / total if total > 0 else 0.0,
+        }
+        for part in PARTS
+    }
+    result = {
+        "sensor": sensor,
+        "method": method,
+        "sim_s": duration,
+        "build_s": build_s,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "wall_per_sim_s": wall / duration,
+        "real_time_factor": duration / wall if wall > 0 else float("inf"),
+        "plant_step_wall_s": plant,
+        "parts": parts,
+        "calls": calls,
+    }
+    return result, experiment, simulator
+
+
+def micro_benchmarks(frames: int, rendered: tuple[Experiment, Simulator] | None = None) -> dict:
+    """The modules' own micro-benchmarks (ms per frame / per update); with ``rendered``
+    (a rendered loop after its run) also the vision on that loop's last image."""
+    from systems.camera import benchmark_camera
+    from systems.feedforward import benchmark_step
+    from systems.vision import benchmark_vision
+
+    out = dict(benchmark_camera(frames=frames))
+    out["feedforward_step_ms"] = 1e3 * benchmark_step(repeats=max(10, 20 * frames))
+    if rendered is not None:
+        experiment, simulator = rendered
+        sampler = experiment.diagram.GetSubsystemByName("camera_sampler")
+        context = sampler.GetMyContextFromRoot(simulator.get_context())
+        image = sampler.GetOutputPort("stamped_image").Eval(context)
+        out.update(benchmark_vision(experiment.sensor, image, frames=frames))
+    return out
+
+
+def format_table(result: dict) -> str:
+    loops = result["loops"]
+    names = [name for name in LOOPS if name in loops]
+    lines = [
+        f"tiltrack bench: {result['scenario']} / {result['method']}, "
+        f"{result['sim_s']:g} s simulated per loop, {result['machine']['cpus']} CPUs"
+    ]
+    lines.append(f"{'loop':<11}{'build s':>9}{'wall s':>9}{'wall/sim s':>12}{'x real time':>13}")
+    for name in names:
+        r = loops[name]
+        lines.append(
+            f"{name:<11}{r['build_s']:>9.2f}{r['wall_s']:>9.2f}"
+            f"{r['wall_per_sim_s']:>12.3f}{r['real_time_factor']:>13.1f}"
+        )
+    lines.append("")
+    header = f"{'part (s per sim s)':<20}" + "".join(f"{n:>20}" for n in names)
+    lines.append(header)
+    for part in PARTS:
+        cells = "".join(
+            f"{p['per_sim_s']:>12.3f} {100 * p['share']:5.1f}%"
+            for p in (loops[n]["parts"][part] for n in names)
+        )
+        lines.append(f"{part:<20}{cells}")
+    return "\n".join(lines)
+
+
+def run_bench(
+    scenario: str = "cable",
+    method: str = "predictive-ff",
+    duration: float = 2.0,
+    loops: tuple[str, ...] = LOOPS,
+    micro_frames: int = 10,
+) -> dict:
+    """Both loops (or those in ``loops``) and the micro-benchmarks, as one JSON-able dict."""
+    result = {
+        "scenario": scenario,
+        "method": method,
+        "sim_s": duration,
+        "machine": {"cpus": os.cpu_count(), "load_avg": list(os.getloadavg())},
+        "loops": {},
+    }
+    rendered = None
+    for loop in loops:
+        print(f"[bench] {loop} loop: {duration:g} s simulated ...", file=sys.stderr, flush=True)
+        result["loops"][loop], experiment, simulator = bench_loop(scenario, loop, method, duration)
+        if loop == "rendered" and experiment.sensor is not None:
+            rendered = (experiment, simulator)
+    if micro_frames > 0:
+        result["micro"] = micro_benchmarks(micro_frames, rendered)
+    targets = {}
+    if "rendered" in result["loops"]:
+        targets["rendered_real_time"] = result["loops"]["rendered"]["real_time_factor"] >= 1.0
+    if "geometric" in result["loops"]:
+        targets["geometric_20x"] = result["loops"]["geometric"]["real_time_factor"] >= 20.0
+    result["targets"] = targets
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tiltrack bench [--scenario S] [--method M] [--duration S] [--loops L] [--out DIR]``."""
+    parser = argparse.ArgumentParser(prog="tiltrack bench", description=__doc__.split("\n")[0])
+    parser.add_argument("--scenario", default="cable", help="scenario file or shipped name")
+    parser.add_argument("--method", default="predictive-ff")
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated s per loop")
+    parser.add_argument(
+        "--loops", default=",".join(LOOPS), help="comma-separated: rendered,geometric"
+    )
+    parser.add_argument(
+        "--micro-frames", type=int, default=10, help="frames per micro-benchmark (0: skip)"
+    )
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help="folder for bench.json")
+    args = parser.parse_args(argv)
+    loops = tuple(name.strip() for name in args.loops.split(",") if name.strip())
+    unknown = [name for name in loops if name not in LOOPS]
+    if unknown or not loops:
+        print(f"tiltrack bench: --loops must name {', '.join(LOOPS)}", file=sys.stderr)
+        return 2
+    if not args.duration > 0:
+        print("tiltrack bench: --duration must be positive", file=sys.stderr)
+        return 2
+    try:
+        result = run_bench(args.scenario, args.method, args.duration, loops, args.micro_frames)
+    except ScenarioError as e:
+        print(f"tiltrack bench: scenario error: {e}", file=sys.stderr)
+        return 2
+    print(format_table(result))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "bench.json"
+    path.write_text(json.dumps(result, indent=2, default=_json_default))
+    print(f"wrote {path}")
+    return 0
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""`tiltrack bench` in a very short mode: the JSON's schema and its shares (no timings)."""
+
+import json
+
+import pytest
+
+from diagrams import bench
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    code = bench.main(["--duration", "0.06", "--micro-frames", "1", "--out", str(out)])
+    assert code == 0
+    return json.loads((out / "bench.json").read_text())
+
+
+def test_json_has_both_loops_with_every_part(result):
+    assert set(result["loops"]) == set(bench.LOOPS)
+    for name, loop in result["loops"].items():
+        assert loop["sensor"] == name
+        assert loop["sim_s"] == pytest.approx(0.06)
+        assert loop["wall_s"] > 0 and loop["build_s"] > 0
+        assert loop["wall_per_sim_s"] == pytest.approx(loop["wall_s"] / loop["sim_s"])
+        assert loop["real_time_factor"] == pytest.approx(1.0 / loop["wall_per_sim_s"])
+        assert set(loop["parts"]) == set(bench.PARTS)
+        for part in loop["parts"].values():
+            assert part["per_sim_s"] >= 0.0 and 0.0 <= part["share"] <= 1.0
+    assert set(result["targets"]) == {"rendered_real_time", "geometric_20x"}
+
+
+def test_shares_sum_to_one(result):
+    for loop in result["loops"].values():
+        assert sum(p["share"] for p in loop["parts"].values()) == pytest.approx(1.0, abs=1e-9)
+        per_sim = sum(p["per_sim_s"] for p in loop["parts"].values())
+        # "other" is the difference: the parts add up to the loop's time unless the plant's
+        # separately measured step is larger than what is left.
+        assert per_sim >= loop["wall_per_sim_s"] * (1.0 - 1e-9)
+
+
+def test_parts_are_measured_where_they_run(result):
+    rendered, geometric = result["loops"]["rendered"], result["loops"]["geometric"]
+    for part in ("rendering", "distortion_noise", "vision", "planner", "plant_controller"):
+        assert rendered["parts"][part]["per_sim_s"] > 0.0, part
+    assert geometric["parts"]["rendering"]["per_sim_s"] == 0.0
+    assert geometric["parts"]["distortion_noise"]["per_sim_s"] == 0.0
+    assert geometric["parts"]["vision"]["per_sim_s"] > 0.0
+    # Every timed callback ran: 1 kHz controller, 83 Hz planner and feedforward, 50 Hz camera.
+    for loop in (rendered, geometric):
+        assert loop["calls"]["controller"] > 100
+        assert loop["calls"]["planner"] >= 5
+        assert loop["calls"]["feedforward"] >= 5
+    assert rendered["calls"]["rendering"] >= 3
+
+
+def test_micro_benchmarks_are_included(result):
+    micro = result["micro"]
+    for key in ("render_ms", "distort_noise_ms", "feedforward_step_ms", "vision_ms"):
+        assert micro[key] > 0.0, key
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    assert bench.main(["--loops", "nope", "--out", str(tmp_path)]) == 2
+    assert bench.main(["--duration", "0", "--out", str(tmp_path)]) == 2
