@@ -165,6 +165,25 @@ def add_charuco_geometry(plant, body, spec: CharucoSpec) -> None:
     plant.RegisterVisualGeometry(body, instance)
 
 
+def image_cells(uv: np.ndarray, model, cells: tuple[int, int]) -> np.ndarray:
+    """Indices of the cells of a cells[0] x cells[1] grid over the image that uv hits."""
+    cx = np.clip((uv[:, 0] / model.width * cells[0]).astype(int), 0, cells[0] - 1)
+    cy = np.clip((uv[:, 1] / model.height * cells[1]).astype(int), 0, cells[1] - 1)
+    return np.unique(cy * cells[0] + cx)
+
+
+def greedy_cover(pool: list, count: int, cells: tuple[int, int]) -> list[RigidTransform]:
+    """Pick ``count`` views from (X_CB, cells hit) so that corners cover the whole image."""
+    coverage = np.zeros(cells[0] * cells[1])
+    chosen: list[RigidTransform] = []
+    while pool and len(chosen) < count:
+        scores = [np.sum(1.0 / (1.0 + coverage[c])) for _, c in pool]
+        X_CB, c = pool.pop(int(np.argmax(scores)))
+        coverage[c] += 1
+        chosen.append(X_CB)
+    return chosen
+
+
 def charuco_view_poses(
     config: CameraConfig,
     spec: CharucoSpec,
@@ -199,17 +218,8 @@ def charuco_view_poses(
         uv = uv[model.in_image(uv, margin=3.0)]
         if len(uv) < 0.3 * len(corners_B):
             continue
-        cx = np.clip((uv[:, 0] / model.width * cells[0]).astype(int), 0, cells[0] - 1)
-        cy = np.clip((uv[:, 1] / model.height * cells[1]).astype(int), 0, cells[1] - 1)
-        pool.append((X_CB, np.unique(cy * cells[0] + cx)))
-    coverage = np.zeros(cells[0] * cells[1])
-    chosen: list[RigidTransform] = []
-    while pool and len(chosen) < count:
-        scores = [np.sum(1.0 / (1.0 + coverage[c])) for _, c in pool]
-        X_CB, c = pool.pop(int(np.argmax(scores)))
-        coverage[c] += 1
-        chosen.append(X_CB)
-    return chosen
+        pool.append((X_CB, image_cells(uv, model, cells)))
+    return greedy_cover(pool, count, cells)
 
 
 def board_outline_B(spec: ChessboardSpec, margin_squares: float = 1.0) -> np.ndarray:
@@ -252,17 +262,8 @@ def view_poses(
         if not (ok.all() and model.in_image(uv, margin=4.0).all()):
             continue
         uv, _ = model.project(X_CB.multiply(corners_B.T).T)
-        cx = np.clip((uv[:, 0] / model.width * cells[0]).astype(int), 0, cells[0] - 1)
-        cy = np.clip((uv[:, 1] / model.height * cells[1]).astype(int), 0, cells[1] - 1)
-        pool.append((X_CB, np.unique(cy * cells[0] + cx)))
-    coverage = np.zeros(cells[0] * cells[1])
-    chosen: list[RigidTransform] = []
-    while pool and len(chosen) < count:
-        scores = [np.sum(1.0 / (1.0 + coverage[c])) for _, c in pool]
-        X_CB, c = pool.pop(int(np.argmax(scores)))
-        coverage[c] += 1
-        chosen.append(X_CB)
-    return chosen
+        pool.append((X_CB, image_cells(uv, model, cells)))
+    return greedy_cover(pool, count, cells)
 
 
 def run_calibration(
