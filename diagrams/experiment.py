@@ -16,14 +16,10 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from diagrams.builder import Experiment, build_experiment, uses_sensor
+from diagrams.builder import Experiment, build_experiment
 from diagrams.evaluation import evaluate
-from diagrams.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+from diagrams.scenario import Scenario, dump_scenario, load_scenario
 from diagrams.visualization import draw_reference_path, draw_run_paths
-
-
-class LineLostError(RuntimeError):
-    """The sensor lost the line for longer than the planner can bridge."""
 
 
 @dataclass
@@ -220,13 +216,3 @@ def run_from_params(params: dict) -> dict:
     result = run(scenario, out_dir=params.get("out_dir"), progress=False, plots=False)
     return result.metrics
 
-
-__all__ = [
-    "LineLostError",
-    "RunResult",
-    "ScenarioError",
-    "make_meshcat",
-    "run",
-    "run_from_params",
-    "uses_sensor",
-]
