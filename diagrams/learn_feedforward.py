@@ -35,7 +35,7 @@ from systems.feedforward import (
 )
 from systems.industrial_controller import IndustrialController, IndustrialControllerConfig
 from systems.interfaces import NUM_JOINTS
-from systems.rates import RatesConfig
+from systems.rates import DEFAULT_RATES, RatesConfig
 
 DEFAULT_OUTPUT = REPO_ROOT / "models" / "feedforward" / "kr6_default.yaml"
 
@@ -302,7 +302,7 @@ def lateral_fade(s: float, length_m: float = 0.2) -> float:
 def default_working_configuration(X_WB: RigidTransform | None = None) -> np.ndarray:
     """Where the excitation runs: the start of the reference path."""
     try:
-        return reference_circle_motion(0.012, X_WB)[0]
+        return reference_circle_motion(DEFAULT_RATES.interface_period_s, X_WB)[0]
     except ImportError:
         return np.radians([0.0, -60.0, 90.0, 0.0, 60.0, 0.0])
 

@@ -21,6 +21,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from systems.camera_model import CameraModel, IntrinsicsConfig, LensConfig
 from systems.interfaces import NUM_JOINTS, StampedImage
+from systems.rates import DEFAULT_RATES
 
 REPO_DIR = Path(__file__).resolve().parent.parent
 DEFAULT_CALIBRATION_FILE = "models/calibration/ccir_field.yaml"
@@ -455,7 +456,7 @@ def benchmark_camera(frames: int = 10, config: CameraConfig | None = None) -> di
     render_ms, post_ms = [], []
     for k in range(frames):
         # A new time invalidates the image: every Eval below renders, as in a simulation.
-        context.SetTime(0.02 * (k + 1))
+        context.SetTime(DEFAULT_RATES.camera_period_s * (k + 1))
         t0 = time.perf_counter()
         rendered = port.Eval(sensor_context).data
         render_ms.append(1e3 * (time.perf_counter() - t0))

@@ -38,6 +38,7 @@ import yaml
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.interfaces import NUM_JOINTS
+from systems.rates import DEFAULT_RATES
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 _PAIRS = np.triu_indices(NUM_JOINTS)
@@ -182,7 +183,7 @@ class FeedforwardParameters:
         n_future: int = 20,
         n_past: int = 2,
         coupling_leads: list[int] | None = None,
-        interface_period_s: float = 0.012,
+        interface_period_s: float = DEFAULT_RATES.interface_period_s,
         product_leads: list[int] | None = None,
         n_commands: int = 0,
     ) -> "FeedforwardParameters":

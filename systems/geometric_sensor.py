@@ -19,7 +19,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from systems.camera_model import CameraModel
 from systems.interfaces import NUM_JOINTS, LineMeasurement, empty_measurement
-from systems.rates import RatesConfig
+from systems.rates import DEFAULT_RATES, RatesConfig
 from systems.vision import (
     DesiredLinesFn,
     EdgeHit,
@@ -301,7 +301,7 @@ class GeometricLineSensor(LeafSystem):
         reference_path=None,
         workpiece=None,
         X_WB: RigidTransform | None = None,
-        camera_period_s: float | RatesConfig = 0.02,
+        camera_period_s: float | RatesConfig = DEFAULT_RATES.camera_period_s,
         seed: int = 0,
         *,
         sensor: GeometricSensorConfig | None = None,

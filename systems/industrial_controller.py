@@ -35,6 +35,7 @@ from pydrake.systems.framework import (
 )
 
 from systems.interfaces import NUM_JOINTS
+from systems.rates import DEFAULT_RATES
 
 
 @dataclass
@@ -196,7 +197,7 @@ class IndustrialController(LeafSystem):
         plant: MultibodyPlant,
         instance: ModelInstanceIndex,
         config: IndustrialControllerConfig | None = None,
-        interface_period_s: float = 0.012,
+        interface_period_s: float = DEFAULT_RATES.interface_period_s,
         control_period_s: float | None = None,
     ):
         super().__init__()

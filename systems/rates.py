@@ -25,3 +25,7 @@ class RatesConfig:
                 "rates.interface_period_s must be a whole multiple of rates.plant_time_step_s, "
                 f"got {self.interface_period_s} / {self.plant_time_step_s}"
             )
+
+
+# The paper's rates, for defaults of systems built outside a scenario (tests, notebooks).
+DEFAULT_RATES = RatesConfig()

@@ -27,7 +27,7 @@ from systems.interfaces import (
     StampedImage,
     empty_measurement,
 )
-from systems.rates import RatesConfig
+from systems.rates import DEFAULT_RATES, RatesConfig
 
 # What one line looks like along an image row, left to right.
 LINE_KINDS = ("rising", "falling", "either", "light_stripe", "dark_stripe")
@@ -918,7 +918,7 @@ class VisionSystem(LeafSystem):
         reference_path=None,
         workpiece=None,
         X_WB: RigidTransform | None = None,
-        camera_period_s: float | RatesConfig = 0.02,
+        camera_period_s: float | RatesConfig = DEFAULT_RATES.camera_period_s,
         *,
         camera_pose_from_q: Callable[[np.ndarray], RigidTransform] | None = None,
         desired_lines: DesiredLinesFn | None = None,
