@@ -158,6 +158,7 @@ def build_experiment(
             X_FT,
             rates.interface_period_s,
             q_initial,
+            nominal_guide_x=float(workpiece.nominal_guide_R[0]),
         )
     builder.AddNamedSystem("planner", planner)
     if sensor is not None:

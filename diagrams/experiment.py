@@ -215,4 +215,3 @@ def run_from_params(params: dict) -> dict:
     scenario = load_scenario(params["scenario"], overrides)
     result = run(scenario, out_dir=params.get("out_dir"), progress=False, plots=False)
     return result.metrics
-

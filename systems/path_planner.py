@@ -44,6 +44,7 @@ from systems.planner_math import (
     SolverOptions,
     fit_correction_polynomials,
     horizon_sample_indices,
+    oblique_nominal_lines,
     solve_one_line,
     solve_two_lines,
 )
@@ -75,6 +76,10 @@ class PlannerConfig:
     # How far (normalized units) a solution's eta may lie outside the polynomial's range.
     eta_margin: float = 0.04
     max_newton_iterations: int = 10
+    # Re-solve with the nominal lines of the oblique cut when the line runs at a slope to
+    # the reference path (an extension of the paper's rigid nominal points; needs the
+    # workpiece's guide point, see PathPlanner).
+    oblique_cut: bool = True
 
     def validate(self) -> None:
         p = "planner"
@@ -290,7 +295,9 @@ class PathPlanner(_HorizonPlanner):
 
     ``nominal_lines`` are (x_n, z_n) per line in the reference frame, p_RN = (x_n, 0, z_n),
     in the order of the measurement's ``lines``. ``ik(X_BT, q_seed) -> q`` defaults to the
-    KR6's closed-form IK with the tool ``X_FT``.
+    KR6's closed-form IK with the tool ``X_FT``. ``nominal_guide_x``: the lateral position
+    of the workpiece's guide (a tube's axis) in R; with it (and ``config.oblique_cut``)
+    each solve is repeated with the nominal lines of the oblique cut at the line's slope.
     """
 
     def __init__(
@@ -303,10 +310,21 @@ class PathPlanner(_HorizonPlanner):
         interface_period_s: float,
         q_initial,
         ik: IkFunction | None = None,
+        nominal_guide_x: float | None = None,
     ):
         config.validate()
         self._config = config
         self._nominal = [np.array([float(x), 0.0, float(z)]) for x, z in nominal_lines]
+        # Lateral position of the workpiece's guide (tube axis) in R, from which the lines'
+        # distances grow in an oblique cut; None: the cut is taken as square (the paper).
+        offsets = (
+            [abs(p[0] - nominal_guide_x) for p in self._nominal]
+            if (nominal_guide_x is not None)
+            else [0.0]
+        )
+        self._guide_x = (
+            float(nominal_guide_x) if config.oblique_cut and max(offsets) > 1e-9 else None
+        )
         if not self._nominal:
             raise ValueError("PathPlanner needs at least one nominal line")
         if config.evaluate_vertical and len(self._nominal) < 2:
@@ -320,17 +338,25 @@ class PathPlanner(_HorizonPlanner):
 
     # -- corrections from one measurement -------------------------------------------------
 
-    def solve(self, measurement: LineMeasurement, X_WR: RigidTransform) -> CorrectionResult | str:
-        """The correction of one reference pose from one measurement, or why there is none."""
+    def solve(
+        self, measurement: LineMeasurement, X_WR: RigidTransform, heading_slope: float = 0.0
+    ) -> CorrectionResult | str:
+        """The correction of one reference pose from one measurement, or why there is none.
+
+        ``heading_slope``: dx_d/ds of the line against the reference path (0: square cut).
+        """
         lines = measurement.lines
         X_RC = X_WR.inverse() @ measurement.X_WC
+        nominal = self._nominal
+        if heading_slope and self._guide_x is not None:
+            nominal = oblique_nominal_lines(nominal, self._guide_x, heading_slope)
         if self._config.evaluate_vertical:
             if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
                 return "two-line mode needs both lines valid"
             return solve_two_lines(
-                X_RC, lines[0].polynomial, lines[1].polynomial, *self._nominal[:2], self._options
+                X_RC, lines[0].polynomial, lines[1].polynomial, *nominal[:2], self._options
             )
-        for line, p_RN in zip(lines, self._nominal, strict=False):
+        for line, p_RN in zip(lines, nominal, strict=False):
             if line.valid and line.polynomial is not None:
                 return solve_one_line(X_RC, line.polynomial, p_RN, self._options)
         return "no valid line"
@@ -376,11 +402,25 @@ class PathPlanner(_HorizonPlanner):
         if before:
             bisect(ok[0], before[-1])
         good_steps = sorted(i for i, v in cache.items() if not isinstance(v, str))
-        return fit_correction_polynomials(
-            times[good_steps],
-            np.array([cache[i] for i in good_steps]),
-            self._config.correction_poly_degree,
+        degree = self._config.correction_poly_degree
+        fit = fit_correction_polynomials(
+            times[good_steps], np.array([cache[i] for i in good_steps]), degree
         )
+        if self._guide_x is None:
+            return fit
+        # Second pass: the line's slope from the first fit, then the oblique cut's lines.
+        speeds = np.array([self._path.speed(times[i]) for i in good_steps])
+        slopes = fit.rates(times[good_steps])[:, 0] / np.maximum(speeds, 1e-9)
+        slopes[speeds < 0.05] = 0.0
+        refined_steps, refined = [], []
+        for i, slope in zip(good_steps, slopes, strict=True):
+            r = self.solve(measurement, self._path.pose(times[i]), float(slope))
+            if not isinstance(r, str) and r.ok and max(abs(r.x_d), abs(r.z_d)) <= limit:
+                refined_steps.append(i)
+                refined.append(r.correction)
+        if not refined_steps:
+            return fit
+        return fit_correction_polynomials(times[refined_steps], np.array(refined), degree)
 
     def corrections_every_step(self, measurement: LineMeasurement, times: np.ndarray):
         """Solve every horizon step (for comparison with the polynomial representation)."""

@@ -309,6 +309,17 @@ class CorrectionPolynomials(ImmutableValue):
     residual_max: float = 0.0
     sample_count: int = field(default=0)
 
+    def rates(self, times) -> np.ndarray:
+        """d/dt of (x_d, z_d) at ``times`` (inside the fitted times; the end slope outside)."""
+        tau = (
+            np.clip(np.atleast_1d(np.asarray(times, dtype=float)), self.t_lo, self.t_hi) - self.t0
+        ) / self.scale
+        columns = []
+        for coeffs in (self.coeffs_x, self.coeffs_z):
+            d = np.polyval(np.polyder(coeffs), tau) if len(coeffs) > 1 else np.zeros_like(tau)
+            columns.append(d / self.scale)
+        return np.column_stack(columns)
+
     def evaluate(self, times) -> np.ndarray:
         times = np.atleast_1d(np.asarray(times, dtype=float))
         clipped = np.clip(times, self.t_lo, self.t_hi)
@@ -350,6 +361,21 @@ def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPol
         residual_max=float(np.max(np.abs(fitted - corrections))),
         sample_count=len(times),
     )
+
+
+def oblique_nominal_lines(
+    nominal: list[np.ndarray], guide_x: float, heading_slope: float
+) -> list[np.ndarray]:
+    """Nominal line points where the reference plane cuts the workpiece obliquely.
+
+    The paper neglects rotations between the nominal and the real workpiece (§4). Where
+    the line runs at a slope dx_d/ds to the reference path, the plane y_R = 0 cuts the
+    workpiece obliquely, and the lines' lateral distances from its guide grow by
+    sqrt(1 + slope²): a 35 mm tube at a slope of 0.17 looks 0.5 mm wider, which two-line
+    mode (eq. 11, 13) reads as several millimetres of height.
+    """
+    k = float(np.sqrt(1.0 + heading_slope**2))
+    return [np.array([guide_x + (p[0] - guide_x) * k, 0.0, p[2]]) for p in nominal]
 
 
 def horizon_sample_indices(n_d: int, samples: int) -> np.ndarray:

@@ -12,6 +12,7 @@ from systems.planner_math import (
     accel_limited_step,
     fit_correction_polynomials,
     horizon_sample_indices,
+    oblique_nominal_lines,
     pd_servo_error,
     pd_update,
     solve_one_line,
@@ -265,3 +266,37 @@ def test_correction_polynomials_fit_and_continue_along_the_end_tangent():
     # Fewer samples than degree + 1: the degree drops.
     assert len(fit_correction_polynomials(t[:2], c[:2], degree=3).coeffs_x) == 2
     np.testing.assert_array_equal(horizon_sample_indices(20, 5), [0, 5, 10, 15, 20])
+
+
+def straight_line_poly(X_RC, p_R0, direction) -> LinePolynomial:
+    """The image of the straight 3-D line p_R0 + s * direction, fitted as eq. (5)."""
+    s = np.linspace(-0.4, 0.4, 801)
+    pts = p_R0[:, None] + np.outer(direction, s)
+    xi, eta, z = project(X_RC, pts.T)
+    keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
+    coeffs = np.polyfit(eta[keep], xi[keep], 3)
+    return LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max()))
+
+
+@pytest.mark.parametrize("slope", [0.1, 0.2])
+def test_oblique_cut_recovers_what_the_rigid_lines_misread(slope):
+    """Two boundary lines 35 mm apart running at a slope to the reference path: the plane
+    y_R = 0 cuts them 35 * sqrt(1 + slope²) mm apart. With the paper's rigid nominal points
+    the two-line solve reads that as height; with the oblique cut's points it is exact."""
+    rng = np.random.default_rng(7)
+    X_RC = camera_in_reference(rng, tilt_deg=15)
+    half, z_n, correction = 0.0175, 0.2, np.array([0.02, -0.01])
+    nominal = [np.array([-half, 0.0, z_n]), np.array([half, 0.0, z_n])]
+    direction = np.array([slope, 1.0, 0.0]) / np.hypot(1.0, slope)
+    # Lines at +-half from the guide, measured across the line (not along x_R).
+    across = np.array([1.0, -slope, 0.0]) / np.hypot(1.0, slope)
+    guide = np.array([correction[0], 0.0, z_n + correction[1]])
+    polys = [straight_line_poly(X_RC, guide + side * half * across, direction) for side in (-1, 1)]
+    rigid = solve_two_lines(X_RC, *polys, *nominal)
+    oblique = solve_two_lines(X_RC, *polys, *oblique_nominal_lines(nominal, 0.0, slope))
+    assert rigid.ok and oblique.ok
+    rigid_error = np.abs(rigid.correction - correction)
+    oblique_error = np.abs(oblique.correction - correction)
+    print(f"slope {slope}: rigid error {rigid_error * 1e3} mm, oblique {oblique_error * 1e3} mm")
+    assert rigid_error[1] > 1e-3  # millimetres of false height
+    assert np.all(oblique_error < 1e-6)
