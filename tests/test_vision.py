@@ -23,6 +23,7 @@ from synthetic_scene import (
 
 from systems.interfaces import LineMeasurement, LineObservation, LinePolynomial, StampedImage
 from systems.rates import RatesConfig
+from systems.tool_mask import tool_mask_from_capsule
 from systems.vision import (
     VisionConfig,
     VisionSystem,
@@ -35,7 +36,6 @@ from systems.vision import (
     sample_instant,
     search_row_edges,
     search_rows,
-    tool_mask_from_capsule,
 )
 
 MODEL = true_model()
