@@ -110,7 +110,9 @@ def _measure_edge_noise(
             )
             row = 128.0 + sign * contrast * (profile - 0.5)
         else:
-            row = 128.0 + contrast * (np.clip(x + 0.5 - edge, 0, 1) - 0.5)
+            # A step of the line's own polarity: "falling" is light to dark left to right.
+            sign = -1.0 if kind == "falling" else 1.0
+            row = 128.0 + sign * contrast * (np.clip(x + 0.5 - edge, 0, 1) - 0.5)
         row = np.clip(np.round(row + rng.normal(0.0, image_noise_sigma, len(x))), 0, 255)
         hit = search_row_edges(row, edge - 25.0, edge + 25.0, kind, config, edge)
         if hit.found:

@@ -356,3 +356,16 @@ def test_vision_in_a_diagram_with_the_camera_sampler():
     assert out.sequence == 0 and out.exposure_time == 0.0
     assert out.all_valid, [line.reason for line in out.lines]
     np.testing.assert_allclose(out.q_a, q, atol=1e-12)
+
+
+def test_edge_noise_is_the_same_for_both_edge_polarities():
+    """The noise model measures the row search on an edge of the line's own polarity: a
+    light-to-dark ("falling") boundary is found as well as a dark-to-light one (it was
+    once measured on the wrong polarity, which gave the 20 px cap and lost the line)."""
+    rising = edge_position_noise_px(2.0, 110.0, VisionConfig(), "rising")
+    falling = edge_position_noise_px(2.0, 110.0, VisionConfig(), "falling")
+    either = edge_position_noise_px(2.0, 110.0, VisionConfig(), "either")
+    print(f"edge noise: rising {rising:.4f}, falling {falling:.4f}, either {either:.4f} px")
+    assert 0.0 < rising < 0.2 and 0.0 < falling < 0.2
+    assert falling == pytest.approx(rising, rel=0.25)
+    assert either == pytest.approx(rising, rel=0.25)
