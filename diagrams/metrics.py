@@ -60,6 +60,7 @@ class DesiredPath:
 
 
 def desired_path(reference_pose, workpiece: Workpiece, t0: float, t1: float, dt: float):
+    """The desired path sampled every ``dt`` on [t0, t1]; NaN where the line is not crossed."""
     times = np.arange(t0, t1 + 0.5 * dt, dt)
     p_WD, R_WR, corr = [], [], []
     for t in times:

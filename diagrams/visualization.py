@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import GeometryInstance, IllustrationProperties, Mesh, Meshcat, Rgba
 
+from diagrams.metrics import desired_path, tcp_positions_W
 from systems.camera import CameraConfig
 from systems.camera_model import CameraModel
+from systems.kinematics import X_FT
 
 # Line colours in Meshcat: reference (programmed), desired (ground truth), actual.
 REFERENCE_RGBA = Rgba(0.15, 0.35, 0.95, 1.0)
@@ -59,18 +61,11 @@ def draw_reference_path(meshcat: Meshcat, reference_path, dt: float = 0.01) -> N
 
 def draw_run_paths(meshcat: Meshcat, experiment, signals: dict, dt: float = 0.01) -> None:
     """After a run: the ground-truth desired path and the actual tcp path, as lines."""
-    from diagrams.metrics import tcp_positions_W, true_correction
-    from systems.kinematics import X_FT
-
     path = experiment.reference_path
-    times = np.arange(0.0, min(path.duration, signals["times"][-1]) + 1e-9, dt)
-    desired = []
-    for t in times:
-        X_WR = path.pose(t)
-        c = true_correction(experiment.workpiece, X_WR)
-        desired.append(X_WR @ np.array([c[0], 0.0, c[1]]))
-    meshcat.SetLine("/paths/desired", np.array(desired).T, 2.0, DESIRED_RGBA)
-    index = np.searchsorted(signals["times"], times).clip(0, len(signals["times"]) - 1)
+    t_end = min(path.duration, signals["times"][-1])
+    desired = desired_path(path.pose, experiment.workpiece, 0.0, t_end, dt)
+    meshcat.SetLine("/paths/desired", desired.p_WD.T, 2.0, DESIRED_RGBA)
+    index = np.searchsorted(signals["times"], desired.times).clip(0, len(signals["times"]) - 1)
     X_WB = experiment.scenario.robot.X_WB()
     actual = tcp_positions_W(signals["q_a"][index], X_WB, X_FT)
     meshcat.SetLine("/paths/actual", actual.T, 2.0, ACTUAL_RGBA)

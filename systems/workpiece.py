@@ -300,23 +300,6 @@ class Workpiece:
         """Two lines give the vertical correction too (eq. 13); one line gives z_d = 0."""
         return len(self.lines) >= 2
 
-    def nominal_lines_seen_from(
-        self, p_RC: np.ndarray, correction: np.ndarray
-    ) -> tuple[tuple[float, float], ...]:
-        """(x_n, z_n) of each line for a camera at p_RC, the tube displaced by ``correction``.
-
-        A round tube's boundary lines are silhouettes: where they lie on the tube depends
-        on the direction it is seen from, which changes with the correction (x_d, z_d).
-        The paper's eq. (11) and (13) take the nominal points as rigid; a planner that
-        passes this function in re-solves with the points of the current view. Lines that
-        are no silhouette (the cable's axis) stay as they are.
-        """
-        if not any(line.name in ("left", "right") for line in self.lines):
-            return self.nominal_lines_R
-        p_rel = np.asarray(p_RC, dtype=float) - np.array([correction[0], 0.0, correction[1]])
-        lines = nominal_lines(self.config, self.p_RN, p_rel)
-        return tuple((line.x_n, line.z_n) for line in lines)
-
     def nominal_line(self, name: str) -> NominalLine:
         for line in self.lines:
             if line.name == name:
