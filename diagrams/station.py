@@ -14,7 +14,6 @@ Exported ports:
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,10 +28,6 @@ from diagrams.visualization import add_camera_frustum
 from systems.camera import add_camera
 from systems.industrial_controller import IndustrialController
 from systems.workpiece import Workpiece, register_textured_floor, register_workpiece
-
-
-def _scratch_dir() -> Path:
-    return Path(tempfile.mkdtemp(prefix="tiltrack-"))
 
 
 @dataclass
@@ -74,7 +69,7 @@ def make_station(
     if workpiece is not None:
         register_workpiece(plant, workpiece, asset_dir)
     if meshcat is not None and scenario.visualization.show_camera_frustum:
-        add_camera_frustum(plant, scenario.camera, asset_dir or _scratch_dir())
+        add_camera_frustum(plant, scenario.camera, asset_dir)
     plant.Finalize()
 
     controller = builder.AddSystem(

@@ -13,6 +13,7 @@ from diagrams.metrics import desired_path, tcp_positions_W
 from systems.camera import CameraConfig
 from systems.camera_model import CameraModel
 from systems.kinematics import X_FT
+from systems.mesh_files import write_content_addressed
 
 # Line colours in Meshcat: reference (programmed), desired (ground truth), actual.
 REFERENCE_RGBA = Rgba(0.15, 0.35, 0.95, 1.0)
@@ -37,13 +38,17 @@ def frustum_obj(model: CameraModel, depth_m: float) -> str:
 
 
 def add_camera_frustum(
-    plant, camera: CameraConfig, out_dir: Path, depth_m: float = 0.45, frame_name: str = "tcp"
+    plant,
+    camera: CameraConfig,
+    out_dir: Path | None = None,
+    depth_m: float = 0.45,
+    frame_name: str = "tcp",
 ):
-    """Register the camera's view frustum as illustration geometry on the tcp body."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    obj = out_dir / "camera_frustum.obj"
-    obj.write_text(frustum_obj(camera.true_model(), depth_m))
+    """Register the camera's view frustum as illustration geometry on the tcp body (its mesh
+    in ``out_dir``, default out/meshes, named by content)."""
+    obj = write_content_addressed(
+        out_dir, "camera_frustum", frustum_obj(camera.true_model(), depth_m)
+    )
     frame = plant.GetFrameByName(frame_name)
     X_BC = frame.GetFixedPoseInBodyFrame() @ camera.X_TC()
     instance = GeometryInstance(X_BC, Mesh(str(obj)), "camera_frustum")

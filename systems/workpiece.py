@@ -16,18 +16,24 @@ definition, seen from the nominal camera (the camera at the reference pose, X_RC
 Also here: the swept-tube OBJ writer and the procedural floor texture (models/textures/).
 """
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
 
+from systems.mesh_files import (
+    DEFAULT_MESH_DIR,
+    REPO_DIR,
+    mesh_dir,
+    write_content_addressed,
+    write_text_atomic,
+)
+
 KINDS = ("tube", "cable")
 LINE_NAMES = ("centre", "left", "right")
 UP_W = np.array([0.0, 0.0, 1.0])
 
-REPO_DIR = Path(__file__).resolve().parent.parent
 TEXTURE_DIR = REPO_DIR / "models" / "textures"
 FLOOR_TEXTURE_PNG = TEXTURE_DIR / "floor_concrete.png"
 # Floor length covered by one repetition of the (seamlessly tiling) texture, metres.
@@ -468,18 +474,12 @@ def swept_tube_obj(curve: np.ndarray, radius: float, sides: int = 20, stride: in
     return "\n".join(lines) + "\n"
 
 
-def write_workpiece_obj(workpiece: Workpiece, out_dir: str | Path) -> Path:
-    """Writes the true workpiece's tube mesh to out_dir (named by content hash) and returns it."""
+def write_workpiece_obj(workpiece: Workpiece, out_dir: str | Path | None = None) -> Path:
+    """Writes the true workpiece's tube mesh (named by its content) and returns its path."""
     spacing = workpiece.config.sample_spacing_m
     stride = max(1, round(0.004 / spacing))
     text = swept_tube_obj(workpiece.guide_W, workpiece.radius, workpiece.config.mesh_sides, stride)
-    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"workpiece_{workpiece.config.kind}_{digest}.obj"
-    if not path.exists():
-        path.write_text(text)
-    return path
+    return write_content_addressed(out_dir, f"workpiece_{workpiece.config.kind}", text)
 
 
 def register_workpiece(plant, workpiece: Workpiece, out_dir: str | Path | None = None):
@@ -489,7 +489,6 @@ def register_workpiece(plant, workpiece: Workpiece, out_dir: str | Path | None =
     """
     from pydrake.geometry import Mesh
 
-    out_dir = out_dir if out_dir is not None else REPO_DIR / "out" / "meshes"
     path = write_workpiece_obj(workpiece, out_dir)
     return plant.RegisterVisualGeometry(
         plant.world_body(),
@@ -574,11 +573,12 @@ def write_floor_obj(
     texture_path: str | Path = FLOOR_TEXTURE_PNG,
 ) -> Path:
     """Writes floor.obj and floor.mtl (map_Kd: the texture's absolute path) into out_dir."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = mesh_dir(out_dir)
     obj, mtl = floor_obj_text(size_m, tile_m, str(Path(texture_path).resolve()))
-    (out_dir / "floor.mtl").write_text(mtl)
-    (out_dir / "floor.obj").write_text(obj)
+    for name, text in (("floor.mtl", mtl), ("floor.obj", obj)):
+        path = out_dir / name
+        if not path.exists() or path.read_text() != text:
+            write_text_atomic(path, text)
     return out_dir / "floor.obj"
 
 
@@ -604,7 +604,7 @@ def register_textured_floor(
         Rgba,
     )
 
-    out_dir = out_dir if out_dir is not None else REPO_DIR / "out" / "meshes" / f"floor_{size_m:g}m"
+    out_dir = out_dir if out_dir is not None else DEFAULT_MESH_DIR / f"floor_{size_m:g}m"
     obj = write_floor_obj(out_dir, size_m, tile_m)
     instance = GeometryInstance(RigidTransform([0.0, 0.0, height_m]), Mesh(str(obj)), name)
     illustration = IllustrationProperties()
