@@ -243,13 +243,17 @@ def exposure_jitter(seed: int, index: int, sigma_s: float) -> float:
 def add_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
     """uint8 HxWxC image + monochrome Gaussian noise of sigma grey levels (rounded, clipped).
 
-    The sum is float32 and rounded half to even, then saturated to 0..255: OpenCV's add does
-    exactly what np.clip(np.rint(image.astype(float32) + noise), 0, 255) would, in one pass.
+    The noise is OpenCV's Gaussian generator (cv2.randn, several times faster than numpy's),
+    seeded from ``rng``: a pure function of the stream that ``rng`` starts (per seed and
+    frame, see `sample_rng`). This reseeds OpenCV's RNG of the calling thread. The sum is
+    float32 and rounded half to even, then saturated to 0..255: OpenCV's add does exactly
+    what np.clip(np.rint(image.astype(float32) + noise), 0, 255) would, in one pass.
     """
     if sigma <= 0.0:
         return image.copy()
-    noise = rng.standard_normal(image.shape[:2], dtype=np.float32)
-    noise *= np.float32(sigma)
+    noise = np.empty(image.shape[:2], dtype=np.float32)
+    cv2.setRNGSeed(int(rng.integers(1, 2**31 - 1)))
+    cv2.randn(noise, 0.0, float(sigma))
     if image.ndim == 3:
         noise = cv2.merge([noise] * image.shape[2])
     return cv2.add(np.ascontiguousarray(image), noise, dtype=cv2.CV_8U)

@@ -119,6 +119,28 @@ def test_noise_level_and_determinism():
     assert np.any(out != add_noise(img, 2.0, sample_rng(0, 6)))
 
 
+def test_noise_is_rounded_gaussian_and_independent_between_frames():
+    """The noise of a frame is N(0, sigma^2) rounded: its histogram matches the rounded
+    Gaussian's, and frames (and pixels) do not correlate."""
+    from math import erf, sqrt
+
+    img = np.full((288, 768, 3), 128, np.uint8)
+    sigma = 2.0
+    a = add_noise(img, sigma, sample_rng(3, 10))[:, :, 1].astype(float) - 128.0
+    b = add_noise(img, sigma, sample_rng(3, 11))[:, :, 1].astype(float) - 128.0
+    c = add_noise(img, sigma, sample_rng(4, 10))[:, :, 1].astype(float) - 128.0
+    n = a.size
+    for k in range(-4, 5):
+        p = 0.5 * (erf((k + 0.5) / (sigma * sqrt(2.0))) - erf((k - 0.5) / (sigma * sqrt(2.0))))
+        observed = np.count_nonzero(a == k) / n
+        assert abs(observed - p) < 5.0 * sqrt(p * (1.0 - p) / n) + 1e-4, k
+    # Tails: beyond 4 sigma as often as a Gaussian's (6.3e-5 of the samples).
+    assert np.count_nonzero(np.abs(a) > 4 * sigma + 0.5) / n < 3e-4
+    for other in (b, c, a[:, 1:], a[1:, :]):
+        x = a[: other.shape[0], : other.shape[1]].ravel()
+        assert abs(np.corrcoef(x, other.ravel())[0, 1]) < 0.02
+
+
 def test_camera_sampler_holds_stamps_and_processes():
     config = CameraConfig(exposure_jitter_s=0.001)
     period = 0.02
