@@ -71,6 +71,7 @@ _QMAX = tuple(Q_MAX.tolist())
 _LIMITS = tuple(zip(_QMIN, _QMAX, strict=True))
 _SIGN_OFFSET = tuple(zip(_SIGN, _OFFSET, strict=True))
 _SINGULAR_SIN5 = 1e-10
+_NQ = len(JOINT_NAMES)
 # R_6F: flange in link6 (rpy (0, 90°, 0)).
 _R_6F = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 
@@ -282,3 +283,126 @@ def solve_flange_ik(R_BF, p_BF, q_seed) -> np.ndarray:
             f"{math.degrees(Q_MAX[i]):.0f}°] (and every other branch violates a limit too)"
         )
     return np.array(best)
+
+
+_PM = np.array([[-1.0], [1.0]])  # front / back shoulder; elbow a / b
+_SHOULDER_PI = np.array([[0.0], [math.pi]])
+
+
+def _ik_raw_batch(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`_ik_raw` for N flange poses at once: (N, 8, 6) solutions in `_ik_raw`'s branch order
+    and an (N, 8) mask of the branches that exist (the shoulder reaches the wrist centre).
+    The same arithmetic as `_ik_raw`, element by element."""
+    R00, R01, R02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
+    R10, R11, R12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
+    R20, R21, R22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
+    cx = p[:, 0] - C4 * R02
+    cy = p[:, 1] - C4 * R12
+    cz = p[:, 2] - C4 * R22
+    rho = np.sqrt(np.maximum(cx * cx + cy * cy - B_OFFSET * B_OFFSET, 0.0))
+    tmp1 = np.arctan2(cy, cx)
+    tmp2 = np.arctan2(B_OFFSET, rho)
+    tmp3 = cz - C1
+    # Shoulders (2, N), front then back: nx1 = rho - a1 and tmp4 = rho + a1.
+    horiz = rho + _PM * A1_OFFSET
+    s = np.hypot(horiz, tmp3)
+    theta1 = (tmp1 + _PM * tmp2) - _SHOULDER_PI
+    gamma = -_PM * np.arctan2(horiz, tmp3)
+    c2sq, ksq = C2 * C2, _K * _K
+    x_beta = (s * s + c2sq - ksq) / (2.0 * s * C2)
+    x_delta = (s * s - c2sq - ksq) / (2.0 * C2 * _K)
+    tol = 1.0 + 1e-12
+    exists = (s >= 1e-12) & (np.abs(x_beta) < tol) & (np.abs(x_delta) < tol)
+    beta = np.arccos(np.clip(x_beta, -1.0, 1.0))
+    delta = np.arccos(np.clip(x_delta, -1.0, 1.0))
+    # Arms (2 shoulders, 2 elbows, N) -> (4, N) in _ik_raw's order.
+    t1 = np.broadcast_to(theta1[:, None], (2, 2, len(p))).reshape(4, -1)
+    t2 = (gamma[:, None] + _PM * beta[:, None]).reshape(4, -1)
+    t3 = (-_PM * delta[:, None] - _PSI3).reshape(4, -1)
+    c1, s1_ = np.cos(t1), np.sin(t1)
+    c23, s23 = np.cos(t2 + t3), np.sin(t2 + t3)
+    u2 = c1 * R02 + s1_ * R12
+    m02 = c23 * u2 - s23 * R22
+    m12 = -s1_ * R02 + c1 * R12
+    m22 = s23 * u2 + c23 * R22
+    m20 = s23 * (c1 * R00 + s1_ * R10) + c23 * R20
+    m21 = s23 * (c1 * R01 + s1_ * R11) + c23 * R21
+    theta5 = np.arctan2(np.hypot(m02, m12), m22)
+    theta4 = np.arctan2(m12, m02)
+    theta6 = np.arctan2(m21, -m20)
+    singular = ~((np.sin(theta5) > _SINGULAR_SIN5) | (m22 < 0.0))
+    if np.any(singular):
+        m00 = c23 * (c1 * R00 + s1_ * R10) - s23 * R20
+        m10 = -s1_ * R00 + c1 * R10
+        theta4 = np.where(singular, 0.0, theta4)
+        theta6 = np.where(singular, np.arctan2(m10, m00), theta6)
+    # (6 joints, 4 arms, 2 wrists, N) -> (N, 8, 6).
+    theta = np.empty((6, 4, 2, len(p)))
+    theta[:3] = np.stack([t1, t2, t3])[:, :, None]
+    theta[3, :, 0], theta[3, :, 1] = theta4, theta4 + math.pi
+    theta[4, :, 0], theta[4, :, 1] = theta5, -theta5
+    theta[5, :, 0], theta[5, :, 1] = theta6, theta6 - math.pi
+    a = (_SIGN_COL * (theta - _OFFSET_COL)).reshape(6, 8, -1).transpose(2, 1, 0)
+    sols = a - _TWO_PI * np.floor((a + math.pi) / _TWO_PI)
+    return sols, np.repeat(np.repeat(exists, 2, axis=0), 2, axis=0).T
+
+
+_SIGN_COL = OPW_SIGN.reshape(6, 1, 1, 1)
+_OFFSET_COL = OPW_OFFSET.reshape(6, 1, 1, 1)
+
+
+def _select_branches(sols: np.ndarray, exists: np.ndarray, seeds: np.ndarray):
+    """`solve_flange_ik`'s branch choice for each of N poses with its own seed (N, 6):
+    (q (N, 6), found (N,)); q is the seed where no branch is within the limits."""
+    S = seeds[:, None, :]
+    q = sols.copy()
+    singular = np.abs(sols[..., 4]) <= _SINGULAR_SIN5
+    if np.any(singular):
+        q[..., 3] = np.where(singular, S[..., 3], sols[..., 3])
+        q[..., 5] = np.where(singular, (sols[..., 3] + sols[..., 5]) - S[..., 3], sols[..., 5])
+    v = q + _TWO_PI * np.round((S - q) / _TWO_PI)
+    v = np.where(v > Q_MAX, v - _TWO_PI, np.where(v < Q_MIN, v + _TWO_PI, v))
+    within = np.all((Q_MIN <= v) & (v <= Q_MAX), axis=2) & exists
+    e = (v - S) ** 2
+    d = e[..., 0] + e[..., 1]
+    for j in range(2, _NQ):
+        d = d + e[..., j]
+    d = np.where(within, d, np.inf)
+    best = np.argmin(d, axis=1)
+    rows = np.arange(len(seeds))
+    found = within[rows, best]
+    return np.where(found[:, None], v[rows, best], seeds), found
+
+
+def solve_flange_ik_chain(
+    R_BF: np.ndarray, p_BF: np.ndarray, q_seed
+) -> tuple[np.ndarray, np.ndarray]:
+    """`solve_flange_ik` along N flange poses (R_BF (N, 3, 3), p_BF (N, 3)), each seeded by
+    the solution of the previous one (the first by q_seed); a pose without a solution holds
+    the previous joint positions. Returns (q (N, 6), solved (N,) bool).
+
+    The branches of all poses are solved at once; the seeds of the chain are found by
+    iterating the batch choice to its fixed point (usually two passes), which is the
+    sequential chain's result.
+    """
+    R_BF = np.asarray(R_BF, dtype=float).reshape(-1, 3, 3)
+    p_BF = np.asarray(p_BF, dtype=float).reshape(-1, 3)
+    n = len(p_BF)
+    seed0 = np.asarray(q_seed, dtype=float).reshape(_NQ)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sols, exists = _ik_raw_batch(R_BF, p_BF)
+    seeds = np.tile(seed0, (n, 1))
+    for _ in range(3):
+        q, found = _select_branches(sols, exists, seeds)
+        if np.array_equal(q[:-1], seeds[1:]):
+            return q, found
+        seeds[1:] = q[:-1]
+    # Rare (e.g. along a wrist singularity, where A4 follows the seed): one pose at a time.
+    q = np.empty((n, _NQ))
+    found = np.empty(n, dtype=bool)
+    seed = seed0[None, :]
+    for i in range(n):
+        qi, fi = _select_branches(sols[i : i + 1], exists[i : i + 1], seed)
+        q[i], found[i] = qi[0], fi[0]
+        seed = qi
+    return q, found

@@ -268,19 +268,13 @@ class _HorizonPlanner(LeafSystem):
         M_WD = self._path.pose_matrices(times)
         M_WD[:, :3, 3] += M_WD[:, :3, 0] * corrections[:, :1] + M_WD[:, :3, 2] * corrections[:, 1:]
         X_WD0 = RigidTransform(M_WD[0])
+        if self._flange_ik:
+            # The whole horizon in one batch; an unsolvable step holds the previous q.
+            M_BF = self._M_BW @ M_WD @ self._M_TF
+            q, solved = kinematics.solve_flange_ik_chain(M_BF[:, :3, :3], M_BF[:, :3, 3], seed)
+            return q, X_WD0, len(solved) - int(np.count_nonzero(solved))
         q = np.empty((len(times), NUM_JOINTS))
         failures = 0
-        if self._flange_ik:
-            flange = (self._M_BW @ M_WD @ self._M_TF).tolist()
-            for i, M_BF in enumerate(flange):
-                R_BF = [row[:3] for row in M_BF[:3]]
-                p_BF = [M_BF[0][3], M_BF[1][3], M_BF[2][3]]
-                try:
-                    seed = kinematics.solve_flange_ik(R_BF, p_BF, seed)
-                except self._ik_error_types:
-                    failures += 1  # hold the previous joint positions
-                q[i] = seed
-            return q, X_WD0, failures
         for i, M in enumerate(M_WD):
             try:
                 seed = np.asarray(self._ik(self._X_BW @ RigidTransform(M), seed), dtype=float)

@@ -126,3 +126,66 @@ def test_custom_tool_transform():
     q = np.radians([-30.0, -60.0, 80.0, -40.0, -70.0, 100.0])
     X_BT = kin.tcp_pose(q, X_FT)
     np.testing.assert_allclose(kin.solve_ik(X_BT, q + 0.1, X_FT), q, atol=1e-9)
+
+
+def _scalar_chain(X_BF_list, seed):
+    """The reference: solve_flange_ik pose by pose, each seeded by the last (holding on failure)."""
+    q, solved = [], []
+    for X in X_BF_list:
+        R, p = X.rotation().matrix().tolist(), X.translation().tolist()
+        try:
+            seed = kin.solve_flange_ik(R, p, seed)
+            solved.append(True)
+        except kin.IkError:
+            solved.append(False)
+        q.append(np.array(seed, dtype=float))
+    return np.array(q), np.array(solved)
+
+
+def _chain(X_BF_list, seed):
+    R = np.array([X.rotation().matrix() for X in X_BF_list])
+    p = np.array([X.translation() for X in X_BF_list])
+    return kin.solve_flange_ik_chain(R, p, seed)
+
+
+def test_ik_chain_equals_the_scalar_chain():
+    """Random smooth joint paths (through 2 pi wraps of A1/A4/A6 and both wrist signs), with
+    unreachable and out-of-limit poses mixed in: the batch chain gives the scalar one."""
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    failures = 0
+    for trial in range(60):
+        q0 = random_configs(1, seed=100 + trial)[0]
+        dq = rng.normal(0.0, 0.08, 6)
+        if trial % 4 == 0:  # A6 turns 10 rad over the horizon: the seeds' 2 pi shifts matter
+            q0[5], dq[5] = -5.0, 0.5
+        path = [q0 + i * dq for i in range(21)]
+        poses = [kin.flange_pose(q) for q in path]
+        if trial % 5 == 0:  # out of reach in the middle of the horizon
+            for i in (9, 10):
+                poses[i] = RigidTransform(poses[i].rotation(), [3.0, 0.0, 0.5])
+        if trial % 7 == 0:  # A2 beyond its limit (its other branches too, mostly)
+            poses[15] = kin.flange_pose(np.array([0.3, 0.62, 0.5, 0.1, 0.4, 0.2]))
+        seed = path[0] + rng.normal(0.0, 0.05, 6)
+        q_ref, ok_ref = _scalar_chain(poses, seed)
+        q, ok = _chain(poses, seed)
+        np.testing.assert_array_equal(ok, ok_ref)
+        worst = max(worst, np.abs(q - q_ref).max())
+        failures += int(np.count_nonzero(~ok))
+    assert worst < 1e-12, worst
+    assert failures > 10  # the failure paths were exercised
+
+
+def test_ik_chain_along_the_wrist_singularity_follows_the_seed():
+    """A5 = 0 over the whole horizon: A4 stays at the seed's value at every step, as in the
+    scalar chain (the case the batch resolves pose by pose)."""
+    q = np.radians([0.0, -45.0, 90.0, 30.0, 0.0, 10.0])
+    poses = [
+        kin.flange_pose(q + np.radians([0.5 * i, 0.2 * i, 0.0, 0.0, 0.0, i])) for i in range(21)
+    ]
+    seed = np.radians([0.0, -45.0, 90.0, 25.0, 1.0, 12.0])
+    q_ref, ok_ref = _scalar_chain(poses, seed)
+    q_chain, ok = _chain(poses, seed)
+    assert ok.all() and ok_ref.all()
+    np.testing.assert_allclose(q_chain, q_ref, atol=1e-12)
+    np.testing.assert_allclose(q_chain[:, 3], seed[3], atol=1e-12)
