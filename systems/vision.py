@@ -10,6 +10,7 @@ is reported invalid with a reason, never invented.
 Everything is a pure function; `VisionSystem` is the thin LeafSystem over them.
 """
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -179,12 +180,18 @@ class FrameResult:
 def search_rows(height: int, config: VisionConfig) -> np.ndarray:
     """The integer image rows searched for every line, spread over the image height."""
     first, last = config.row_span
-    rows = np.linspace(first * (height - 1), last * (height - 1), config.rows_per_line)
-    return np.unique(np.clip(np.round(rows), 0, height - 1).astype(int))
+    return np.array(_search_rows(int(height), float(first), float(last), config.rows_per_line))
+
+
+@functools.lru_cache(maxsize=32)
+def _search_rows(height: int, first: float, last: float, count: int) -> tuple[int, ...]:
+    rows = np.linspace(first * (height - 1), last * (height - 1), count)
+    return tuple(np.unique(np.clip(np.round(rows), 0, height - 1).astype(int)).tolist())
 
 
 def columns_at_rows(line_px: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
-    """Interpolate a pixel polyline (Nx2, u, v) at the given rows; NaN where it does not reach."""
+    """Interpolate a pixel polyline (Nx2, u, v) at the given rows; NaN where it does not reach.
+    At each row the first segment (in the polyline's order) that reaches it is used."""
     out = np.full(len(rows), np.nan)
     if line_px is None:
         return out
@@ -193,14 +200,13 @@ def columns_at_rows(line_px: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
     if len(line_px) < 2:
         return out
     u, v = line_px[:, 0], line_px[:, 1]
-    for i, row in enumerate(rows):
-        crossing = (v[:-1] - row) * (v[1:] - row) <= 0.0
-        idx = np.flatnonzero(crossing & (v[:-1] != v[1:]))
-        if len(idx) == 0:
-            continue
-        j = idx[0]
-        s = (row - v[j]) / (v[j + 1] - v[j])
-        out[i] = u[j] + s * (u[j + 1] - u[j])
+    r = np.asarray(rows)[None, :]
+    crossing = ((v[:-1, None] - r) * (v[1:, None] - r) <= 0.0) & (v[:-1] != v[1:])[:, None]
+    reached = np.any(crossing, axis=0)
+    j = np.argmax(crossing, axis=0)[reached]
+    row = np.asarray(rows)[reached]
+    s = (row - v[j]) / (v[j + 1] - v[j])
+    out[reached] = u[j] + s * (u[j + 1] - u[j])
     return out
 
 
@@ -332,45 +338,46 @@ def desired_line_point_px(
 # Edge search along one row.
 
 
-def _smooth(row: np.ndarray, sigma: float) -> np.ndarray:
-    if sigma <= 0.0:
-        return row
+@functools.lru_cache(maxsize=16)
+def _smoothing_kernel(sigma: float) -> np.ndarray:
+    """Normalized Gaussian of standard deviation sigma (pixels), radius ceil(3 sigma) >= 1."""
     radius = max(1, int(np.ceil(3.0 * sigma)))
     x = np.arange(-radius, radius + 1)
     kernel = np.exp(-0.5 * (x / sigma) ** 2)
     kernel /= kernel.sum()
-    padded = np.pad(row, radius, mode="edge")
-    return np.convolve(padded, kernel, mode="valid")
+    kernel.setflags(write=False)
+    return kernel
 
 
-def _subpixel_peak(g: np.ndarray, i: int) -> float:
-    """Offset of the extremum of |g| near sample i: Gaussian (log-parabola) 3-point fit,
-    exact for a Gaussian-blurred step; parabola if the samples are not all positive."""
-    a, b, c = abs(g[i - 1]), abs(g[i]), abs(g[i + 1])
-    if a > 0.0 and b > 0.0 and c > 0.0:
-        la, lb, lc = np.log(a), np.log(b), np.log(c)
-        den = la - 2.0 * lb + lc
-        if den < 0.0:
-            return float(np.clip(0.5 * (la - lc) / den, -0.5, 0.5))
-    den = a - 2.0 * b + c
-    if den < 0.0:
-        return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
-    return 0.0
+def _window_gradient(row: np.ndarray, first: int, last: int, sigma: float) -> np.ndarray:
+    """g[first .. last] of g = gradient(smooth(row)), the row Gaussian-smoothed with its edge
+    values continued beyond its ends; 1 <= first, last <= len(row) - 2 (central differences).
+    Only the window's neighbourhood is smoothed, each value with the same arithmetic as
+    smoothing the whole row."""
+    if sigma <= 0.0:
+        smooth = row[first - 1 : last + 2]
+    else:
+        kernel = _smoothing_kernel(float(sigma))
+        radius = len(kernel) // 2
+        idx = np.arange(first - 1 - radius, last + 2 + radius)
+        np.clip(idx, 0, len(row) - 1, out=idx)
+        smooth = np.convolve(row[idx], kernel, mode="valid")
+    return (smooth[2:] - smooth[:-2]) / 2.0
 
 
-def _local_extrema(g: np.ndarray, sign: float, lo: int, hi: int) -> np.ndarray:
-    """Indices i in [lo, hi] where sign*g has a local maximum (strictly over one neighbour)."""
-    s = sign * g
-    i = np.arange(max(lo, 1), min(hi, len(g) - 2) + 1)
-    if len(i) == 0:
-        return i
-    keep = (
-        (s[i] > 0.0)
-        & (s[i] >= s[i - 1])
-        & (s[i] >= s[i + 1])
-        & (s[i] > np.minimum(s[i - 1], s[i + 1]))
-    )
-    return i[keep]
+def _subpixel_peaks(g_abs: np.ndarray, log_g: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Offsets of the extrema of |g| near samples k (given |g| and log |g|): Gaussian
+    (log-parabola) 3-point fit, exact for a Gaussian-blurred step; parabola where the
+    samples are not all positive."""
+    a, b, c = g_abs[k - 1], g_abs[k], g_abs[k + 1]
+    la, lb, lc = log_g[k - 1], log_g[k], log_g[k + 1]
+    positive = (a > 0.0) & (b > 0.0) & (c > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den_log = la - 2.0 * lb + lc
+        off_log = np.minimum(np.maximum(0.5 * (la - lc) / den_log, -0.5), 0.5)
+        den = a - 2.0 * b + c
+        off = np.where(den < 0.0, np.minimum(np.maximum(0.5 * (a - c) / den, -0.5), 0.5), 0.0)
+    return np.where(positive & (den_log < 0.0), off_log, off)
 
 
 def _step_contrast(row: np.ndarray, i: int) -> float:
@@ -380,8 +387,33 @@ def _step_contrast(row: np.ndarray, i: int) -> float:
     right = row[min(n - 1, i + 2) : min(n, i + 5)]
     if len(left) == 0 or len(right) == 0:
         return 0.0
-    # np.mean's own arithmetic (np.add.reduce, then / n) without its wrapper (~200 calls/image).
     return float(np.add.reduce(right) / len(right) - np.add.reduce(left) / len(left))
+
+
+def _step_contrasts(row: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """`_step_contrast` at columns lo .. hi (2 <= lo, hi <= len(row) - 3): the same sums in
+    the same order (np.add.reduce adds 3 values left to right)."""
+    n = len(row)
+    a, b = max(lo, 4), min(hi, n - 5)
+    out = np.empty(hi - lo + 1)
+    if b >= a:
+        right = (row[a + 2 : b + 3] + row[a + 3 : b + 4]) + row[a + 4 : b + 5]
+        left = (row[a - 4 : b - 3] + row[a - 3 : b - 2]) + row[a - 2 : b - 1]
+        out[a - lo : b - lo + 1] = right / 3 - left / 3
+    for i in (*range(lo, min(a, hi + 1)), *range(max(b + 1, a, lo), hi + 1)):
+        out[i - lo] = _step_contrast(row, i)
+    return out
+
+
+def _near_blocked(blocked: np.ndarray, lo: int, hi: int, margin: int) -> np.ndarray | bool:
+    """Whether a blocked pixel lies within +-margin of each column lo .. hi (False for all if
+    none is near the window)."""
+    n = len(blocked)
+    if not np.any(blocked[max(lo - margin, 0) : min(hi + margin + 1, n)]):
+        return False
+    count = np.concatenate([[0], np.cumsum(blocked, dtype=np.int64)])
+    i = np.arange(lo, hi + 1)
+    return count[np.minimum(i + margin + 1, n)] - count[np.maximum(i - margin, 0)] > 0
 
 
 def search_row_edges(
@@ -407,53 +439,60 @@ def search_row_edges(
     if hi - lo < 4:
         return EdgeHit(np.nan, reason="out of image")
     if blocked is not None:
-        margin = int(np.ceil(config.tool_margin_px))
         seg = blocked[lo : hi + 1]
         if np.count_nonzero(seg) > 0.5 * len(seg):
             return EdgeHit(np.nan, reason="hidden by tool")
-        near = np.convolve(blocked.astype(float), np.ones(2 * margin + 1), mode="same") > 0.0
-    else:
-        near = None
-    g = np.gradient(_smooth(row, config.smoothing_sigma_px))
+    # g[k] is the gradient at column lo - 1 + k; the candidates are the columns lo .. hi.
+    g = _window_gradient(row, lo - 1, hi + 1, config.smoothing_sigma_px)
+    mid, left, right = g[1:-1], g[:-2], g[2:]
+    contrast = _step_contrasts(row, lo, hi)
+    trusted = (
+        ~_near_blocked(blocked, lo, hi, int(np.ceil(config.tool_margin_px)))
+        if blocked is not None
+        else True
+    )
+    # Local maxima of sign * g (strictly over one neighbour) with enough signed contrast.
+    minimum = config.min_contrast
+    rising = (mid > 0.0) & (mid >= left) & (mid >= right) & (mid > np.minimum(left, right))
+    falling = (mid < 0.0) & (mid <= left) & (mid <= right) & (mid < np.maximum(left, right))
+    k_rise = np.flatnonzero(rising & (contrast >= minimum) & trusted)
+    k_fall = np.flatnonzero(falling & (-contrast >= minimum) & trusted)
+    k = np.concatenate([k_rise, k_fall])
+    g_abs = np.abs(g)
+    with np.errstate(divide="ignore"):
+        u_all = (k + lo) + _subpixel_peaks(g_abs, np.log(g_abs), k + 1)
+    c_all = np.concatenate([contrast[k_rise], -contrast[k_fall]])
+    candidates = {
+        1.0: (u_all[: len(k_rise)], c_all[: len(k_rise)]),
+        -1.0: (u_all[len(k_rise) :], c_all[len(k_rise) :]),
+    }
     if expected_u is None or not np.isfinite(expected_u):
         expected_u = 0.5 * (u_lo + u_hi)
     half = max(0.5 * (u_hi - u_lo), 1.0)
 
-    def edge_candidates(sign: float) -> list[tuple[float, float, int]]:
-        """(subpixel u, |contrast|, index) of edges of the given sign with enough contrast."""
-        out = []
-        for i in _local_extrema(g, sign, lo, hi):
-            contrast = sign * _step_contrast(row, int(i))
-            if contrast < config.min_contrast:
-                continue
-            if near is not None and near[i]:
-                continue
-            out.append((i + _subpixel_peak(g, int(i)), contrast, int(i)))
-        return out
-
     if kind in ("rising", "falling", "either"):
-        signs = {"rising": (1.0,), "falling": (-1.0,), "either": (1.0, -1.0)}[kind]
-        candidates = [c for s in signs for c in edge_candidates(s)]
-        if not candidates:
+        if kind == "either":
+            u, c = u_all, c_all
+        else:
+            u, c = candidates[1.0 if kind == "rising" else -1.0]
+        if len(u) == 0:
             return EdgeHit(np.nan, reason="low contrast")
         # Strongest edge, mildly preferring the expected column.
-        scores = [c[1] * (1.0 - 0.5 * ((c[0] - expected_u) / half) ** 2) for c in candidates]
-        best = candidates[int(np.argmax(scores))]
-        return EdgeHit(best[0], contrast=best[1])
+        best = int(np.argmax(c * (1.0 - 0.5 * ((u - expected_u) / half) ** 2)))
+        return EdgeHit(float(u[best]), contrast=float(c[best]))
 
-    first, second = (1.0, -1.0) if kind == "light_stripe" else (-1.0, 1.0)
-    opens, closes = edge_candidates(first), edge_candidates(second)
-    best_pair, best_score = None, -np.inf
-    for u0, c0, _ in opens:
-        for u1, c1, _ in closes:
-            if 0.5 < u1 - u0 <= config.max_stripe_width_px:
-                centre = 0.5 * (u0 + u1)
-                score = min(c0, c1) * (1.0 - 0.5 * ((centre - expected_u) / half) ** 2)
-                if score > best_score:
-                    best_pair, best_score = (centre, min(c0, c1)), score
-    if best_pair is None:
+    (u0, c0), (u1, c1) = candidates[1.0], candidates[-1.0]
+    if kind == "dark_stripe":
+        (u0, c0), (u1, c1) = (u1, c1), (u0, c0)
+    width_01 = u1[None, :] - u0[:, None]
+    pair = (width_01 > 0.5) & (width_01 <= config.max_stripe_width_px)
+    if not np.any(pair):
         return EdgeHit(np.nan, reason="low contrast")
-    return EdgeHit(best_pair[0], contrast=best_pair[1])
+    centre = 0.5 * (u0[:, None] + u1[None, :])
+    strength = np.minimum(c0[:, None], c1[None, :])
+    score = np.where(pair, strength * (1.0 - 0.5 * ((centre - expected_u) / half) ** 2), -np.inf)
+    best = np.unravel_index(int(np.argmax(score)), score.shape)
+    return EdgeHit(float(centre[best]), contrast=float(strength[best]))
 
 
 def to_gray(rgb: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
