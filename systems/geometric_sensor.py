@@ -154,6 +154,30 @@ def project_lines(
     return np.split(uv, np.cumsum([len(p) for p in lines_W])[:-1])
 
 
+def _nearest_crossings(
+    uv: np.ndarray, rows: np.ndarray, centres: np.ndarray, first: np.ndarray, last: np.ndarray
+) -> np.ndarray:
+    """Per row j: the crossing of the pixel polyline with rows[j] (`_row_crossings`) inside
+    [first[j], last[j]] nearest centres[j] (the first such in the polyline's order), or NaN."""
+    u, v = uv[:, 0], uv[:, 1]
+    ok = np.isfinite(v[:-1]) & np.isfinite(v[1:]) & (v[:-1] != v[1:])
+    j = np.flatnonzero(ok)
+    out = np.full(len(rows), np.nan)
+    if len(j) == 0:
+        return out
+    v0, v1, u0, u1 = v[j, None], v[j + 1, None], u[j, None], u[j + 1, None]
+    r = rows[None, :]
+    cross = (v0 - r) * (v1 - r) <= 0.0
+    s = (r - v0) / (v1 - v0)
+    col = u0 + s * (u1 - u0)
+    inside = cross & (col >= first) & (col <= last)
+    distance = np.where(inside, np.abs(col - centres), np.inf)
+    best = np.argmin(distance, axis=0)
+    found = np.any(inside, axis=0)
+    out[found] = col[best[found], np.flatnonzero(found)]
+    return out
+
+
 def sense_lines(
     lines_W: Sequence[np.ndarray | tuple[np.ndarray, np.ndarray]],
     X_WC_true: RigidTransform,
@@ -188,33 +212,31 @@ def sense_lines(
         else:
             edges = [project_line(line, X_WC_true, true_model)]
         cols = columns_at_rows(expected_px[i] if i < len(expected_px) else None, rows)
+        # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
+        with np.errstate(invalid="ignore"):
+            lo, hi = np.maximum(cols - hw, 2.0), np.minimum(cols + hw, width - 3.0)
+            first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
+            searchable = np.isfinite(cols) & (cols + hw >= 0) & (cols - hw <= width - 1)
+        crossings = [_nearest_crossings(uv, rows.astype(float), cols, first, last) for uv in edges]
         hits: list[EdgeHit] = []
         for j, row in enumerate(rows):
             c = cols[j]
             if not np.isfinite(c):
                 hits.append(EdgeHit(np.nan, reason="no expected position"))
                 continue
-            if c + hw < 0 or c - hw > width - 1:
+            if not searchable[j]:
                 hits.append(EdgeHit(np.nan, reason="out of image"))
                 continue
             windows.append(Window(line=i, row=int(row), u_lo=c - hw, u_hi=c + hw))
-            lo, hi = max(c - hw, 2.0), min(c + hw, width - 3.0)
-            if hi - lo < 4:
+            if hi[j] - lo[j] < 4:
                 hits.append(EdgeHit(np.nan, reason="out of image"))
                 continue
             if tool_mask is not None:
-                seg = tool_mask[int(row), int(np.ceil(lo)) : int(np.floor(hi)) + 1]
+                seg = tool_mask[int(row), int(np.ceil(lo[j])) : int(np.floor(hi[j])) + 1]
                 if np.count_nonzero(seg) > 0.5 * len(seg):
                     hits.append(EdgeHit(np.nan, reason="hidden by tool"))
                     continue
-            # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
-            first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
-            found = []
-            for uv in edges:
-                crossings = _row_crossings(uv, float(row))
-                crossings = crossings[(crossings >= first) & (crossings <= last)]
-                if len(crossings):
-                    found.append(float(crossings[np.argmin(np.abs(crossings - c))]))
+            found = [float(x[j]) for x in crossings if np.isfinite(x[j])]
             if not edges or len(found) < len(edges):
                 hits.append(EdgeHit(np.nan, reason="low contrast"))
                 continue
@@ -233,6 +255,77 @@ def sense_lines(
     return FrameResult(lines=lines, windows=tuple(windows), hits=tuple(hits_all))
 
 
+class SilhouetteLineSource:
+    """A `LineSource` of a tube's or cable's boundary: the silhouette line(s) of its guide
+    (`systems.workpiece.silhouette_points`) on the given side(s), as seen from p_WCam; two
+    sides give the pair of a stripe's edges.
+
+    `in_view` gives the same lines where they can reach the image and NaN gaps elsewhere,
+    for a fraction of the cost: only the guide points whose pinhole image (or a disc of the
+    tube's radius about it) lies within half an image of the image, and their neighbours,
+    are kept. The rendered camera does not see beyond that either (its render covers the
+    image and a small margin).
+    """
+
+    def __init__(self, guide_W: np.ndarray, radius: float, sides: tuple[str, ...]):
+        from systems.workpiece import tangents
+
+        self._guide = np.asarray(guide_W, dtype=float).reshape(-1, 3)
+        self._tangents = tangents(self._guide)
+        self._radius = float(radius)
+        self._sides = tuple(sides)
+
+    def _lines(self, guide, tangents, p_WCam):
+        from systems.workpiece import silhouette_points
+
+        lines = tuple(
+            silhouette_points(guide, tangents, self._radius, p_WCam, side) for side in self._sides
+        )
+        return lines if len(lines) > 1 else lines[0]
+
+    def __call__(self, p_WCam: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+        return self._lines(self._guide, self._tangents, p_WCam)
+
+    def in_view(
+        self, X_WC: RigidTransform, model: CameraModel
+    ) -> np.ndarray | tuple[np.ndarray, ...]:
+        p_WC = X_WC.translation()
+        p_C = (self._guide - p_WC) @ X_WC.rotation().matrix()
+        z = p_C[:, 2]
+        guard = 2.0 * self._radius + 1e-3
+        fx, fy, cx, cy = model.K[0, 0], model.K[1, 1], model.K[0, 2], model.K[1, 2]
+        w, h = model.width, model.height
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = self._radius / z
+            near = (
+                (z > 0.0)
+                & (np.abs(fx * (p_C[:, 0] / z) + cx - 0.5 * (w - 1)) <= w + fx * reach)
+                & (np.abs(fy * (p_C[:, 1] / z) + cy - 0.5 * (h - 1)) <= h + fy * reach)
+            )
+        near |= np.abs(z) <= guard
+        # With the neighbours of every kept point: each segment that touches one is whole.
+        keep = near.copy()
+        keep[1:] |= near[:-1]
+        keep[:-1] |= near[1:]
+        idx = np.flatnonzero(keep)
+        if len(idx) == len(keep):
+            return self._lines(self._guide, self._tangents, p_WC)
+        lines = self._lines(self._guide[idx], self._tangents[idx], p_WC)
+        # A NaN row between runs of kept points: no segment joins them.
+        breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+        if len(breaks) == 0:
+            return lines
+        if isinstance(lines, tuple):
+            return tuple(np.insert(line, breaks, np.nan, axis=0) for line in lines)
+        return np.insert(lines, breaks, np.nan, axis=0)
+
+
+def _lines_in_view(source: LineSource, X_WC: RigidTransform, model: CameraModel):
+    if isinstance(source, SilhouetteLineSource):
+        return source.in_view(X_WC, model)
+    return source(X_WC.translation())
+
+
 def line_sources_from_workpiece(workpiece) -> list[LineSource]:
     """One `LineSource` per evaluated line of a `systems.workpiece.Workpiece`, in its order.
 
@@ -240,21 +333,13 @@ def line_sources_from_workpiece(workpiece) -> list[LineSource]:
     silhouette lines, because a stripe's centre in the image is the midpoint of its two edges
     (about the projected axis), not the image of the cable's top.
     """
-    from systems.workpiece import silhouette_points, tangents
 
     def source(name: str) -> LineSource:
-        if name != "centre":
-            return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
-        guide = workpiece.guide_W
-        t = tangents(guide)
-
-        def stripe(p_WCam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return (
-                silhouette_points(guide, t, workpiece.radius, p_WCam, "left"),
-                silhouette_points(guide, t, workpiece.radius, p_WCam, "right"),
-            )
-
-        return stripe
+        if name == "centre":
+            return SilhouetteLineSource(workpiece.guide_W, workpiece.radius, ("left", "right"))
+        if name in ("left", "right"):
+            return SilhouetteLineSource(workpiece.guide_W, workpiece.radius, (name,))
+        return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
 
     return [source(name) for name in workpiece.line_names]
 
@@ -424,8 +509,7 @@ class GeometricLineSensor(LeafSystem):
             len(self._vision.line_kinds),
             self._vision.prediction_max_age_s,
         )
-        p_WCam = X_WC_true.translation()
-        lines_W = [src(p_WCam) for src in self._sources]
+        lines_W = [_lines_in_view(src, X_WC_true, self._true) for src in self._sources]
         frame = sense_lines(
             lines_W,
             X_WC_true,
