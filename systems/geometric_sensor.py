@@ -255,6 +255,84 @@ def sense_lines(
     return FrameResult(lines=lines, windows=tuple(windows), hits=tuple(hits_all))
 
 
+class _GuideSilhouettes:
+    """A workpiece guide's silhouette lines (`systems.workpiece.silhouette_points`), both
+    sides from one computation, and near the view only (`SilhouetteLineSource.in_view`).
+
+    The last view is kept, so that the lines of one workpiece share it within a frame.
+    """
+
+    def __init__(self, guide_W: np.ndarray, radius: float):
+        from systems.workpiece import UP_W, tangents
+
+        self.guide = np.asarray(guide_W, dtype=float).reshape(-1, 3)
+        self.tangents = tangents(self.guide)
+        self.left = np.cross(UP_W, self.tangents)
+        self.radius = float(radius)
+        self._key: tuple | None = None
+        self._view: dict[str, np.ndarray] = {}
+
+    def sides(self, p_WCam: np.ndarray, idx: np.ndarray | None) -> dict[str, np.ndarray]:
+        """{"left", "right"}: silhouette_points of the guide points idx (all if None), with
+        the same arithmetic."""
+        c = self.guide if idx is None else self.guide[idx]
+        t = self.tangents if idx is None else self.tangents[idx]
+        left = self.left if idx is None else self.left[idx]
+        w = np.asarray(p_WCam, dtype=float).reshape(1, 3) - c
+        w -= np.sum(w * t, axis=1, keepdims=True) * t
+        d = np.linalg.norm(w, axis=1, keepdims=True)
+        w_hat = w / d
+        # n = t x w_hat, as np.cross computes it.
+        n = np.empty_like(w_hat)
+        n[:, 0] = t[:, 1] * w_hat[:, 2] - t[:, 2] * w_hat[:, 1]
+        n[:, 1] = t[:, 2] * w_hat[:, 0] - t[:, 0] * w_hat[:, 2]
+        n[:, 2] = t[:, 0] * w_hat[:, 1] - t[:, 1] * w_hat[:, 0]
+        sign = np.sign(np.sum(n * left, axis=1, keepdims=True))
+        sign[sign == 0] = 1.0
+        radius = self.radius
+        ratio = radius / d
+        with np.errstate(invalid="ignore"):
+            across = np.sqrt(1.0 - ratio**2)
+        inside = ratio[:, 0] >= 1.0
+        out = {}
+        for side, sgn in (("left", sign), ("right", -sign)):
+            p = c + radius * (ratio * w_hat + sgn * across * n)
+            p[inside] = np.nan
+            out[side] = p
+        return out
+
+    def near_view(self, X_WC: RigidTransform, model: CameraModel) -> dict[str, np.ndarray]:
+        """`sides` of the guide points near the view, with a NaN row between their runs."""
+        M = X_WC.GetAsMatrix4()
+        key = (M.tobytes(), model.K.tobytes(), model.dist.tobytes(), model.width, model.height)
+        if key == self._key:
+            return self._view
+        p_WC = M[:3, 3]
+        p_C = (self.guide - p_WC) @ M[:3, :3]
+        z = p_C[:, 2]
+        fx, fy, cx, cy = model.K[0, 0], model.K[1, 1], model.K[0, 2], model.K[1, 2]
+        w, h = model.width, model.height
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = self.radius / z
+            near = (
+                (z > 0.0)
+                & (np.abs(fx * (p_C[:, 0] / z) + cx - 0.5 * (w - 1)) <= w + fx * reach)
+                & (np.abs(fy * (p_C[:, 1] / z) + cy - 0.5 * (h - 1)) <= h + fy * reach)
+            )
+        near |= np.abs(z) <= 2.0 * self.radius + 1e-3
+        # With the neighbours of every kept point: each segment that touches one is whole.
+        keep = near.copy()
+        keep[1:] |= near[:-1]
+        keep[:-1] |= near[1:]
+        idx = np.flatnonzero(keep)
+        view = self.sides(p_WC, None if len(idx) == len(keep) else idx)
+        breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+        if len(breaks):
+            view = {k: np.insert(v, breaks, np.nan, axis=0) for k, v in view.items()}
+        self._key, self._view = key, view
+        return view
+
+
 class SilhouetteLineSource:
     """A `LineSource` of a tube's or cable's boundary: the silhouette line(s) of its guide
     (`systems.workpiece.silhouette_points`) on the given side(s), as seen from p_WCam; two
@@ -267,57 +345,21 @@ class SilhouetteLineSource:
     image and a small margin).
     """
 
-    def __init__(self, guide_W: np.ndarray, radius: float, sides: tuple[str, ...]):
-        from systems.workpiece import tangents
-
-        self._guide = np.asarray(guide_W, dtype=float).reshape(-1, 3)
-        self._tangents = tangents(self._guide)
-        self._radius = float(radius)
+    def __init__(self, guide: _GuideSilhouettes, sides: tuple[str, ...]):
+        self._guide = guide
         self._sides = tuple(sides)
 
-    def _lines(self, guide, tangents, p_WCam):
-        from systems.workpiece import silhouette_points
-
-        lines = tuple(
-            silhouette_points(guide, tangents, self._radius, p_WCam, side) for side in self._sides
-        )
-        return lines if len(lines) > 1 else lines[0]
+    def _pick(self, lines: dict[str, np.ndarray]) -> np.ndarray | tuple[np.ndarray, ...]:
+        picked = tuple(lines[side] for side in self._sides)
+        return picked if len(picked) > 1 else picked[0]
 
     def __call__(self, p_WCam: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
-        return self._lines(self._guide, self._tangents, p_WCam)
+        return self._pick(self._guide.sides(p_WCam, None))
 
     def in_view(
         self, X_WC: RigidTransform, model: CameraModel
     ) -> np.ndarray | tuple[np.ndarray, ...]:
-        p_WC = X_WC.translation()
-        p_C = (self._guide - p_WC) @ X_WC.rotation().matrix()
-        z = p_C[:, 2]
-        guard = 2.0 * self._radius + 1e-3
-        fx, fy, cx, cy = model.K[0, 0], model.K[1, 1], model.K[0, 2], model.K[1, 2]
-        w, h = model.width, model.height
-        with np.errstate(divide="ignore", invalid="ignore"):
-            reach = self._radius / z
-            near = (
-                (z > 0.0)
-                & (np.abs(fx * (p_C[:, 0] / z) + cx - 0.5 * (w - 1)) <= w + fx * reach)
-                & (np.abs(fy * (p_C[:, 1] / z) + cy - 0.5 * (h - 1)) <= h + fy * reach)
-            )
-        near |= np.abs(z) <= guard
-        # With the neighbours of every kept point: each segment that touches one is whole.
-        keep = near.copy()
-        keep[1:] |= near[:-1]
-        keep[:-1] |= near[1:]
-        idx = np.flatnonzero(keep)
-        if len(idx) == len(keep):
-            return self._lines(self._guide, self._tangents, p_WC)
-        lines = self._lines(self._guide[idx], self._tangents[idx], p_WC)
-        # A NaN row between runs of kept points: no segment joins them.
-        breaks = np.flatnonzero(np.diff(idx) > 1) + 1
-        if len(breaks) == 0:
-            return lines
-        if isinstance(lines, tuple):
-            return tuple(np.insert(line, breaks, np.nan, axis=0) for line in lines)
-        return np.insert(lines, breaks, np.nan, axis=0)
+        return self._pick(self._guide.near_view(X_WC, model))
 
 
 def _lines_in_view(source: LineSource, X_WC: RigidTransform, model: CameraModel):
@@ -334,11 +376,13 @@ def line_sources_from_workpiece(workpiece) -> list[LineSource]:
     (about the projected axis), not the image of the cable's top.
     """
 
+    guide = _GuideSilhouettes(workpiece.guide_W, workpiece.radius)
+
     def source(name: str) -> LineSource:
         if name == "centre":
-            return SilhouetteLineSource(workpiece.guide_W, workpiece.radius, ("left", "right"))
+            return SilhouetteLineSource(guide, ("left", "right"))
         if name in ("left", "right"):
-            return SilhouetteLineSource(workpiece.guide_W, workpiece.radius, (name,))
+            return SilhouetteLineSource(guide, (name,))
         return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
 
     return [source(name) for name in workpiece.line_names]

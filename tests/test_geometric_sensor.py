@@ -369,3 +369,58 @@ def test_edge_noise_is_the_same_for_both_edge_polarities():
     assert 0.0 < rising < 0.2 and 0.0 < falling < 0.2
     assert falling == pytest.approx(rising, rel=0.25)
     assert either == pytest.approx(rising, rel=0.25)
+
+
+SHIFTS_M = (-0.17, -0.09, 0.0, 0.09, 0.17)
+
+
+@pytest.mark.parametrize("kind", ["tube", "cable"])
+def test_workpiece_sources_and_their_view_crop_give_the_true_silhouettes(kind):
+    """The line sources are the workpiece's silhouette lines (bitwise), and what the sensor
+    measures from their part near the view equals what it measures from the whole lines."""
+    from systems.camera import CameraConfig
+    from systems.reference_path import ReferencePath
+    from systems.workpiece import WorkpieceConfig, build_workpiece, silhouette_points, tangents
+
+    camera = CameraConfig()
+    path = ReferencePath()
+    lines = ["left", "right"] if kind == "tube" else ["centre"]
+    config = WorkpieceConfig(
+        kind=kind,
+        lines=lines,
+        bend_amplitudes_m=[0.03],
+        bend_harmonics=[2.0],
+        bend_phases_deg=[0.0],
+    )
+    workpiece = build_workpiece(config, path, camera.X_TC())
+    sources = line_sources_from_workpiece(workpiece)
+    guide = workpiece.guide_W
+    t = tangents(guide)
+    model = camera.true_model()
+    vision = VisionConfig(line_kinds=["either"] * len(lines))
+    cropped = found_views = 0
+    # Along the path, the camera shifted sideways so that the lines cross the whole image.
+    views = [(time, dx) for time in np.linspace(0.3, path.duration - 0.3, 5) for dx in SHIFTS_M]
+    for time, dx in views:
+        X_WC = path.pose(time) @ camera.X_TC() @ RigidTransform([dx, 0.0, 0.0])
+        p = X_WC.translation()
+        for name, source in zip(lines, sources, strict=True):
+            sides = ("left", "right") if name == "centre" else (name,)
+            full = source(p)
+            full = full if isinstance(full, tuple) else (full,)
+            for side, points in zip(sides, full, strict=True):
+                expected = silhouette_points(guide, t, workpiece.radius, p, side)
+                np.testing.assert_array_equal(points, expected)
+            near = source.in_view(X_WC, model)
+            near = near if isinstance(near, tuple) else (near,)
+            cropped += len(full[0]) - np.count_nonzero(np.isfinite(near[0][:, 0]))
+        uv = project_line(silhouette_points(guide, t, workpiece.radius, p, "left"), X_WC, model)
+        expected_px = [uv[model.in_image(uv)]] * len(lines)
+        whole = sense_lines([s(p) for s in sources], X_WC, model, model, vision, expected_px)
+        near = sense_lines(
+            [s.in_view(X_WC, model) for s in sources], X_WC, model, model, vision, expected_px
+        )
+        assert whole.hits == near.hits
+        found_views += any(h.found for line in near.hits for h in line)
+    assert found_views >= 0.8 * len(views)
+    assert cropped > 0  # the crop did drop the guide out of view
