@@ -198,6 +198,7 @@ def sense_lines(
     from systems.vision import columns_at_rows
 
     rows = search_rows(true_model.height, config)
+    rows_f = rows.astype(float)
     width = true_model.width
     hw = config.window_half_width_px
     margin = int(np.ceil(config.tool_margin_px))
@@ -217,7 +218,7 @@ def sense_lines(
             lo, hi = np.maximum(cols - hw, 2.0), np.minimum(cols + hw, width - 3.0)
             first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
             searchable = np.isfinite(cols) & (cols + hw >= 0) & (cols - hw <= width - 1)
-        crossings = [_nearest_crossings(uv, rows.astype(float), cols, first, last) for uv in edges]
+        crossings = [_nearest_crossings(uv, rows_f, cols, first, last) for uv in edges]
         hits: list[EdgeHit] = []
         for j, row in enumerate(rows):
             c = cols[j]
@@ -240,7 +241,7 @@ def sense_lines(
             if not edges or len(found) < len(edges):
                 hits.append(EdgeHit(np.nan, reason="low contrast"))
                 continue
-            u = float(np.mean(found))
+            u = sum(found) / len(found)  # np.mean's arithmetic for these few values
             if tool_mask is not None:
                 k = round(u)
                 near = tool_mask[int(row), max(0, k - margin) : min(width, k + margin + 1)]
