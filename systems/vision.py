@@ -196,13 +196,13 @@ def columns_at_rows(line_px: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
     if line_px is None:
         return out
     line_px = np.asarray(line_px, dtype=float).reshape(-1, 2)
-    line_px = line_px[np.all(np.isfinite(line_px), axis=1)]
+    line_px = line_px[np.isfinite(line_px).all(axis=1)]
     if len(line_px) < 2:
         return out
     u, v = line_px[:, 0], line_px[:, 1]
     r = np.asarray(rows)[None, :]
     crossing = ((v[:-1, None] - r) * (v[1:, None] - r) <= 0.0) & (v[:-1] != v[1:])[:, None]
-    reached = np.any(crossing, axis=0)
+    reached = crossing.any(axis=0)
     j = np.argmax(crossing, axis=0)[reached]
     row = np.asarray(rows)[reached]
     s = (row - v[j]) / (v[j + 1] - v[j])
@@ -359,8 +359,9 @@ def _window_gradient(row: np.ndarray, first: int, last: int, sigma: float) -> np
     else:
         kernel = _smoothing_kernel(float(sigma))
         radius = len(kernel) // 2
-        idx = np.arange(first - 1 - radius, last + 2 + radius)
-        np.clip(idx, 0, len(row) - 1, out=idx)
+        idx = np.minimum(
+            np.maximum(np.arange(first - 1 - radius, last + 2 + radius), 0), len(row) - 1
+        )
         smooth = np.convolve(row[idx], kernel, mode="valid")
     return (smooth[2:] - smooth[:-2]) / 2.0
 
@@ -372,12 +373,14 @@ def _subpixel_peaks(g_abs: np.ndarray, log_g: np.ndarray, k: np.ndarray) -> np.n
     a, b, c = g_abs[k - 1], g_abs[k], g_abs[k + 1]
     la, lb, lc = log_g[k - 1], log_g[k], log_g[k + 1]
     positive = (a > 0.0) & (b > 0.0) & (c > 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        den_log = la - 2.0 * lb + lc
-        off_log = np.minimum(np.maximum(0.5 * (la - lc) / den_log, -0.5), 0.5)
-        den = a - 2.0 * b + c
-        off = np.where(den < 0.0, np.minimum(np.maximum(0.5 * (a - c) / den, -0.5), 0.5), 0.0)
-    return np.where(positive & (den_log < 0.0), off_log, off)
+    den_log = la - 2.0 * lb + lc
+    use_log = positive & (den_log < 0.0)
+    off_log = 0.5 * (la - lc) / np.where(use_log, den_log, -1.0)
+    den = a - 2.0 * b + c
+    concave = den < 0.0
+    off = np.where(concave, 0.5 * (a - c) / np.where(concave, den, -1.0), 0.0)
+    off = np.where(use_log, off_log, off)
+    return np.minimum(np.maximum(off, -0.5), 0.5)
 
 
 def _step_contrast(row: np.ndarray, i: int) -> float:
@@ -409,7 +412,7 @@ def _near_blocked(blocked: np.ndarray, lo: int, hi: int, margin: int) -> np.ndar
     """Whether a blocked pixel lies within +-margin of each column lo .. hi (False for all if
     none is near the window)."""
     n = len(blocked)
-    if not np.any(blocked[max(lo - margin, 0) : min(hi + margin + 1, n)]):
+    if not blocked[max(lo - margin, 0) : min(hi + margin + 1, n)].any():
         return False
     count = np.concatenate([[0], np.cumsum(blocked, dtype=np.int64)])
     i = np.arange(lo, hi + 1)
@@ -455,12 +458,13 @@ def search_row_edges(
     minimum = config.min_contrast
     rising = (mid > 0.0) & (mid >= left) & (mid >= right) & (mid > np.minimum(left, right))
     falling = (mid < 0.0) & (mid <= left) & (mid <= right) & (mid < np.maximum(left, right))
-    k_rise = np.flatnonzero(rising & (contrast >= minimum) & trusted)
-    k_fall = np.flatnonzero(falling & (-contrast >= minimum) & trusted)
+    k_rise = (rising & (contrast >= minimum) & trusted).nonzero()[0]
+    k_fall = (falling & (-contrast >= minimum) & trusted).nonzero()[0]
     k = np.concatenate([k_rise, k_fall])
     g_abs = np.abs(g)
-    with np.errstate(divide="ignore"):
-        u_all = (k + lo) + _subpixel_peaks(g_abs, np.log(g_abs), k + 1)
+    # log |g| where it is positive (elsewhere unused: the parabola is fitted there).
+    log_g = np.log(np.where(g_abs > 0.0, g_abs, 1.0))
+    u_all = (k + lo) + _subpixel_peaks(g_abs, log_g, k + 1)
     c_all = np.concatenate([contrast[k_rise], -contrast[k_fall]])
     candidates = {
         1.0: (u_all[: len(k_rise)], c_all[: len(k_rise)]),
@@ -486,7 +490,7 @@ def search_row_edges(
         (u0, c0), (u1, c1) = (u1, c1), (u0, c0)
     width_01 = u1[None, :] - u0[:, None]
     pair = (width_01 > 0.5) & (width_01 <= config.max_stripe_width_px)
-    if not np.any(pair):
+    if not pair.any():
         return EdgeHit(np.nan, reason="low contrast")
     centre = 0.5 * (u0[:, None] + u1[None, :])
     strength = np.minimum(c0[:, None], c1[None, :])
