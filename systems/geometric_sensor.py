@@ -270,8 +270,7 @@ class _GuideSilhouettes:
         self.tangents = tangents(self.guide)
         self.left = np.cross(UP_W, self.tangents)
         self.radius = float(radius)
-        self._key: tuple | None = None
-        self._view: dict[str, np.ndarray] = {}
+        self._last: tuple[tuple, dict[str, np.ndarray]] | None = None
 
     def sides(self, p_WCam: np.ndarray, idx: np.ndarray | None) -> dict[str, np.ndarray]:
         """{"left", "right"}: silhouette_points of the guide points idx (all if None), with
@@ -306,8 +305,9 @@ class _GuideSilhouettes:
         """`sides` of the guide points near the view, with a NaN row between their runs."""
         M = X_WC.GetAsMatrix4()
         key = (M.tobytes(), model.K.tobytes(), model.dist.tobytes(), model.width, model.height)
-        if key == self._key:
-            return self._view
+        last = self._last
+        if last is not None and last[0] == key:
+            return last[1]
         p_WC = M[:3, 3]
         p_C = (self.guide - p_WC) @ M[:3, :3]
         z = p_C[:, 2]
@@ -330,7 +330,7 @@ class _GuideSilhouettes:
         breaks = np.flatnonzero(np.diff(idx) > 1) + 1
         if len(breaks):
             view = {k: np.insert(v, breaks, np.nan, axis=0) for k, v in view.items()}
-        self._key, self._view = key, view
+        self._last = (key, view)
         return view
 
 
