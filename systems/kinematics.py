@@ -287,12 +287,15 @@ def solve_flange_ik(R_BF, p_BF, q_seed) -> np.ndarray:
 
 _PM = np.array([[-1.0], [1.0]])  # front / back shoulder; elbow a / b
 _SHOULDER_PI = np.array([[0.0], [math.pi]])
+_SIGN_COL = OPW_SIGN.reshape(6, 1, 1, 1)
+_OFFSET_COL = OPW_OFFSET.reshape(6, 1, 1, 1)
 
 
 def _ik_raw_batch(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`_ik_raw` for N flange poses at once: (N, 8, 6) solutions in `_ik_raw`'s branch order
     and an (N, 8) mask of the branches that exist (the shoulder reaches the wrist centre).
-    The same arithmetic as `_ik_raw`, element by element."""
+    The arithmetic of `_ik_raw`, element by element (numpy's arctan2, cos, ... may differ
+    from math's in the last bit)."""
     R00, R01, R02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
     R10, R11, R12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
     R20, R21, R22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
@@ -347,10 +350,6 @@ def _ik_raw_batch(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return sols, np.repeat(np.repeat(exists, 2, axis=0), 2, axis=0).T
 
 
-_SIGN_COL = OPW_SIGN.reshape(6, 1, 1, 1)
-_OFFSET_COL = OPW_OFFSET.reshape(6, 1, 1, 1)
-
-
 def _select_branches(sols: np.ndarray, exists: np.ndarray, seeds: np.ndarray):
     """`solve_flange_ik`'s branch choice for each of N poses with its own seed (N, 6):
     (q (N, 6), found (N,)); q is the seed where no branch is within the limits."""
@@ -397,7 +396,7 @@ def solve_flange_ik_chain(
         if np.array_equal(q[:-1], seeds[1:]):
             return q, found
         seeds[1:] = q[:-1]
-    # Rare (e.g. along a wrist singularity, where A4 follows the seed): one pose at a time.
+    # Rare (the 2 pi shifts or the branch change along the horizon): one pose at a time.
     q = np.empty((n, _NQ))
     found = np.empty(n, dtype=bool)
     seed = seed0[None, :]
