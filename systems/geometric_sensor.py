@@ -154,6 +154,30 @@ def project_lines(
     return np.split(uv, np.cumsum([len(p) for p in lines_W])[:-1])
 
 
+def _nearest_crossings(
+    uv: np.ndarray, rows: np.ndarray, centres: np.ndarray, first: np.ndarray, last: np.ndarray
+) -> np.ndarray:
+    """Per row j: the crossing of the pixel polyline with rows[j] (`_row_crossings`) inside
+    [first[j], last[j]] nearest centres[j] (the first such in the polyline's order), or NaN."""
+    u, v = uv[:, 0], uv[:, 1]
+    ok = np.isfinite(v[:-1]) & np.isfinite(v[1:]) & (v[:-1] != v[1:])
+    j = np.flatnonzero(ok)
+    out = np.full(len(rows), np.nan)
+    if len(j) == 0:
+        return out
+    v0, v1, u0, u1 = v[j, None], v[j + 1, None], u[j, None], u[j + 1, None]
+    r = rows[None, :]
+    cross = (v0 - r) * (v1 - r) <= 0.0
+    s = (r - v0) / (v1 - v0)
+    col = u0 + s * (u1 - u0)
+    inside = cross & (col >= first) & (col <= last)
+    distance = np.where(inside, np.abs(col - centres), np.inf)
+    best = np.argmin(distance, axis=0)
+    found = np.any(inside, axis=0)
+    out[found] = col[best[found], np.flatnonzero(found)]
+    return out
+
+
 def sense_lines(
     lines_W: Sequence[np.ndarray | tuple[np.ndarray, np.ndarray]],
     X_WC_true: RigidTransform,
@@ -174,6 +198,7 @@ def sense_lines(
     from systems.vision import columns_at_rows
 
     rows = search_rows(true_model.height, config)
+    rows_f = rows.astype(float)
     width = true_model.width
     hw = config.window_half_width_px
     margin = int(np.ceil(config.tool_margin_px))
@@ -188,37 +213,35 @@ def sense_lines(
         else:
             edges = [project_line(line, X_WC_true, true_model)]
         cols = columns_at_rows(expected_px[i] if i < len(expected_px) else None, rows)
+        # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
+        with np.errstate(invalid="ignore"):
+            lo, hi = np.maximum(cols - hw, 2.0), np.minimum(cols + hw, width - 3.0)
+            first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
+            searchable = np.isfinite(cols) & (cols + hw >= 0) & (cols - hw <= width - 1)
+        crossings = [_nearest_crossings(uv, rows_f, cols, first, last) for uv in edges]
         hits: list[EdgeHit] = []
         for j, row in enumerate(rows):
             c = cols[j]
             if not np.isfinite(c):
                 hits.append(EdgeHit(np.nan, reason="no expected position"))
                 continue
-            if c + hw < 0 or c - hw > width - 1:
+            if not searchable[j]:
                 hits.append(EdgeHit(np.nan, reason="out of image"))
                 continue
             windows.append(Window(line=i, row=int(row), u_lo=c - hw, u_hi=c + hw))
-            lo, hi = max(c - hw, 2.0), min(c + hw, width - 3.0)
-            if hi - lo < 4:
+            if hi[j] - lo[j] < 4:
                 hits.append(EdgeHit(np.nan, reason="out of image"))
                 continue
             if tool_mask is not None:
-                seg = tool_mask[int(row), int(np.ceil(lo)) : int(np.floor(hi)) + 1]
+                seg = tool_mask[int(row), int(np.ceil(lo[j])) : int(np.floor(hi[j])) + 1]
                 if np.count_nonzero(seg) > 0.5 * len(seg):
                     hits.append(EdgeHit(np.nan, reason="hidden by tool"))
                     continue
-            # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
-            first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
-            found = []
-            for uv in edges:
-                crossings = _row_crossings(uv, float(row))
-                crossings = crossings[(crossings >= first) & (crossings <= last)]
-                if len(crossings):
-                    found.append(float(crossings[np.argmin(np.abs(crossings - c))]))
+            found = [float(x[j]) for x in crossings if np.isfinite(x[j])]
             if not edges or len(found) < len(edges):
                 hits.append(EdgeHit(np.nan, reason="low contrast"))
                 continue
-            u = float(np.mean(found))
+            u = sum(found) / len(found)  # np.mean's arithmetic for these few values
             if tool_mask is not None:
                 k = round(u)
                 near = tool_mask[int(row), max(0, k - margin) : min(width, k + margin + 1)]
@@ -233,6 +256,119 @@ def sense_lines(
     return FrameResult(lines=lines, windows=tuple(windows), hits=tuple(hits_all))
 
 
+class _GuideSilhouettes:
+    """A workpiece guide's silhouette lines (`systems.workpiece.silhouette_points`), both
+    sides from one computation, and near the view only (`SilhouetteLineSource.in_view`).
+
+    The last view is kept, so that the lines of one workpiece share it within a frame.
+    """
+
+    def __init__(self, guide_W: np.ndarray, radius: float):
+        from systems.workpiece import UP_W, tangents
+
+        self.guide = np.asarray(guide_W, dtype=float).reshape(-1, 3)
+        self.tangents = tangents(self.guide)
+        self.left = np.cross(UP_W, self.tangents)
+        self.radius = float(radius)
+        self._last: tuple[tuple, dict[str, np.ndarray]] | None = None
+
+    def sides(self, p_WCam: np.ndarray, idx: np.ndarray | None) -> dict[str, np.ndarray]:
+        """{"left", "right"}: silhouette_points of the guide points idx (all if None), with
+        the same arithmetic."""
+        c = self.guide if idx is None else self.guide[idx]
+        t = self.tangents if idx is None else self.tangents[idx]
+        left = self.left if idx is None else self.left[idx]
+        w = np.asarray(p_WCam, dtype=float).reshape(1, 3) - c
+        w -= np.sum(w * t, axis=1, keepdims=True) * t
+        d = np.linalg.norm(w, axis=1, keepdims=True)
+        w_hat = w / d
+        # n = t x w_hat, as np.cross computes it.
+        n = np.empty_like(w_hat)
+        n[:, 0] = t[:, 1] * w_hat[:, 2] - t[:, 2] * w_hat[:, 1]
+        n[:, 1] = t[:, 2] * w_hat[:, 0] - t[:, 0] * w_hat[:, 2]
+        n[:, 2] = t[:, 0] * w_hat[:, 1] - t[:, 1] * w_hat[:, 0]
+        sign = np.sign(np.sum(n * left, axis=1, keepdims=True))
+        sign[sign == 0] = 1.0
+        radius = self.radius
+        ratio = radius / d
+        with np.errstate(invalid="ignore"):
+            across = np.sqrt(1.0 - ratio**2)
+        inside = ratio[:, 0] >= 1.0
+        out = {}
+        for side, sgn in (("left", sign), ("right", -sign)):
+            p = c + radius * (ratio * w_hat + sgn * across * n)
+            p[inside] = np.nan
+            out[side] = p
+        return out
+
+    def near_view(self, X_WC: RigidTransform, model: CameraModel) -> dict[str, np.ndarray]:
+        """`sides` of the guide points near the view, with a NaN row between their runs."""
+        M = X_WC.GetAsMatrix4()
+        key = (M.tobytes(), model.K.tobytes(), model.dist.tobytes(), model.width, model.height)
+        last = self._last
+        if last is not None and last[0] == key:
+            return last[1]
+        p_WC = M[:3, 3]
+        p_C = (self.guide - p_WC) @ M[:3, :3]
+        z = p_C[:, 2]
+        fx, fy, cx, cy = model.K[0, 0], model.K[1, 1], model.K[0, 2], model.K[1, 2]
+        w, h = model.width, model.height
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = self.radius / z
+            near = (
+                (z > 0.0)
+                & (np.abs(fx * (p_C[:, 0] / z) + cx - 0.5 * (w - 1)) <= w + fx * reach)
+                & (np.abs(fy * (p_C[:, 1] / z) + cy - 0.5 * (h - 1)) <= h + fy * reach)
+            )
+        near |= np.abs(z) <= 2.0 * self.radius + 1e-3
+        # With the neighbours of every kept point: each segment that touches one is whole.
+        keep = near.copy()
+        keep[1:] |= near[:-1]
+        keep[:-1] |= near[1:]
+        idx = np.flatnonzero(keep)
+        view = self.sides(p_WC, None if len(idx) == len(keep) else idx)
+        breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+        if len(breaks):
+            view = {k: np.insert(v, breaks, np.nan, axis=0) for k, v in view.items()}
+        self._last = (key, view)
+        return view
+
+
+class SilhouetteLineSource:
+    """A `LineSource` of a tube's or cable's boundary: the silhouette line(s) of its guide
+    (`systems.workpiece.silhouette_points`) on the given side(s), as seen from p_WCam; two
+    sides give the pair of a stripe's edges.
+
+    `in_view` gives the same lines where they can reach the image and NaN gaps elsewhere,
+    for a fraction of the cost: only the guide points whose pinhole image (or a disc of the
+    tube's radius about it) lies within half an image of the image, and their neighbours,
+    are kept. The rendered camera does not see beyond that either (its render covers the
+    image and a small margin).
+    """
+
+    def __init__(self, guide: _GuideSilhouettes, sides: tuple[str, ...]):
+        self._guide = guide
+        self._sides = tuple(sides)
+
+    def _pick(self, lines: dict[str, np.ndarray]) -> np.ndarray | tuple[np.ndarray, ...]:
+        picked = tuple(lines[side] for side in self._sides)
+        return picked if len(picked) > 1 else picked[0]
+
+    def __call__(self, p_WCam: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+        return self._pick(self._guide.sides(p_WCam, None))
+
+    def in_view(
+        self, X_WC: RigidTransform, model: CameraModel
+    ) -> np.ndarray | tuple[np.ndarray, ...]:
+        return self._pick(self._guide.near_view(X_WC, model))
+
+
+def _lines_in_view(source: LineSource, X_WC: RigidTransform, model: CameraModel):
+    if isinstance(source, SilhouetteLineSource):
+        return source.in_view(X_WC, model)
+    return source(X_WC.translation())
+
+
 def line_sources_from_workpiece(workpiece) -> list[LineSource]:
     """One `LineSource` per evaluated line of a `systems.workpiece.Workpiece`, in its order.
 
@@ -240,21 +376,15 @@ def line_sources_from_workpiece(workpiece) -> list[LineSource]:
     silhouette lines, because a stripe's centre in the image is the midpoint of its two edges
     (about the projected axis), not the image of the cable's top.
     """
-    from systems.workpiece import silhouette_points, tangents
+
+    guide = _GuideSilhouettes(workpiece.guide_W, workpiece.radius)
 
     def source(name: str) -> LineSource:
-        if name != "centre":
-            return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
-        guide = workpiece.guide_W
-        t = tangents(guide)
-
-        def stripe(p_WCam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return (
-                silhouette_points(guide, t, workpiece.radius, p_WCam, "left"),
-                silhouette_points(guide, t, workpiece.radius, p_WCam, "right"),
-            )
-
-        return stripe
+        if name == "centre":
+            return SilhouetteLineSource(guide, ("left", "right"))
+        if name in ("left", "right"):
+            return SilhouetteLineSource(guide, (name,))
+        return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
 
     return [source(name) for name in workpiece.line_names]
 
@@ -424,8 +554,7 @@ class GeometricLineSensor(LeafSystem):
             len(self._vision.line_kinds),
             self._vision.prediction_max_age_s,
         )
-        p_WCam = X_WC_true.translation()
-        lines_W = [src(p_WCam) for src in self._sources]
+        lines_W = [_lines_in_view(src, X_WC_true, self._true) for src in self._sources]
         frame = sense_lines(
             lines_W,
             X_WC_true,
