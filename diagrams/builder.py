@@ -86,9 +86,12 @@ def build_experiment(
     measurement_log = None
     if uses_sensor(method):
         identified = identified_camera_model(scenario.camera)
+        # The run's seed drives the camera's noise and jitter streams (camera.seed offsets it).
+        noise_seed = scenario.simulation.seed + scenario.camera.seed
         if rendered:
+            camera = dataclasses.replace(scenario.camera, seed=noise_seed)
             sampler = builder.AddNamedSystem(
-                "camera_sampler", CameraSampler(scenario.camera, rates.camera_period_s)
+                "camera_sampler", CameraSampler(camera, rates.camera_period_s)
             )
             builder.Connect(
                 station.diagram.GetOutputPort("color_image"), sampler.GetInputPort("color_image")
@@ -120,7 +123,7 @@ def build_experiment(
                     workpiece,
                     X_WB,
                     rates.camera_period_s,
-                    seed=scenario.simulation.seed,
+                    seed=noise_seed,
                 ),
             )
             builder.Connect(station.diagram.GetOutputPort("state"), sensor.GetInputPort("state"))

@@ -85,6 +85,7 @@ class CameraConfig:
     mount: CameraMountConfig = field(default_factory=CameraMountConfig)
     # Identified K and distortion (systems/calibration.py), relative to the repository.
     calibration_file: str = DEFAULT_CALIBRATION_FILE
+    # Seed of the noise and jitter streams (in a scenario: added to simulation.seed).
     seed: int = 0
     near_m: float = 0.03
     far_m: float = 5.0

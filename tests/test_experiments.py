@@ -139,3 +139,44 @@ def test_cli_names_the_joint_of_an_unreachable_path(tmp_path, capsys):
     assert cli_main(["run", str(bad), "--no-meshcat", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "at t =" in err and ("reach" in err or "A" in err)
+
+
+def _first_images(seed: int, camera_seed: int = 0):
+    from pydrake.systems.analysis import Simulator
+
+    from diagrams.builder import build_experiment
+
+    scenario = load_scenario(
+        "cable",
+        {
+            "method": "predictive-ff",
+            "sensor": "rendered",
+            "visualization.meshcat": False,
+            "simulation.seed": seed,
+            "camera.seed": camera_seed,
+        },
+    )
+    experiment = build_experiment(scenario)
+    simulator = Simulator(experiment.diagram)
+    experiment.station.set_initial_positions(simulator.get_mutable_context(), experiment.q_initial)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.001)
+    sampler = experiment.diagram.GetSubsystemByName("camera_sampler")
+    image = sampler.GetOutputPort("stamped_image").Eval(
+        sampler.GetMyContextFromRoot(simulator.get_context())
+    )
+    return np.asarray(image.rgb, dtype=float), image.exposure_time
+
+
+def test_the_runs_seed_drives_the_rendered_cameras_noise():
+    """`tiltrack run --seed N` (simulation.seed) must change the rendered camera's noise and
+    jitter, not only the geometric sensor's; the same seed repeats them exactly."""
+    a, t_a = _first_images(0)
+    b, t_b = _first_images(0)
+    c, t_c = _first_images(1)
+    d, _ = _first_images(0, camera_seed=1)
+    assert np.array_equal(a, b) and t_a == t_b
+    # Two noise fields of sigma 2 grey levels differ by about 2 sqrt(2) per pixel.
+    assert 2.0 < np.std(a - c) < 4.0
+    assert t_a != t_c
+    assert np.array_equal(c, d)
