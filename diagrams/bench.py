@@ -149,8 +149,7 @@ def _plant_seconds(experiment: Experiment, duration: float, timer: PartTimer) ->
     station = experiment.station
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()
-    plant_context = station.diagram.GetMutableSubsystemContext(station.plant, context)
-    station.plant.SetPositions(plant_context, station.kr6, experiment.q_initial)
+    station.set_initial_positions(context, experiment.q_initial)
     station.diagram.GetInputPort("q_c").FixValue(context, experiment.q_initial)
     simulator.Initialize()
     timer.reset()

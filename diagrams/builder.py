@@ -76,7 +76,12 @@ def build_experiment(
     _, q_reference = check_reachable(reference_path, X_WB, rates.interface_period_s)
     q_initial = q_reference[0]
     station = make_station(
-        scenario, workpiece=workpiece, with_camera=rendered, meshcat=meshcat, asset_dir=asset_dir
+        scenario,
+        workpiece=workpiece,
+        with_camera=rendered,
+        meshcat=meshcat,
+        asset_dir=asset_dir,
+        q_nominal=q_initial,
     )
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)

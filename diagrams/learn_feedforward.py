@@ -33,7 +33,8 @@ from systems.feedforward import (
     fit_inverse_model,
     refine_parameters,
 )
-from systems.industrial_controller import IndustrialController, IndustrialControllerConfig
+from systems.industrial_controller import IndustrialControllerConfig
+from systems.industrial_controller_drake import make_industrial_controller
 from systems.interfaces import NUM_JOINTS
 from systems.rates import DEFAULT_RATES, RatesConfig
 
@@ -48,6 +49,9 @@ class RobotSetup:
     payload_kg: float = 0.0
     controller: IndustrialControllerConfig = field(default_factory=IndustrialControllerConfig)
     rates: RatesConfig = field(default_factory=RatesConfig)
+    # The Drake controller's inertia configuration; default: the start of the reference
+    # path (as the station's, diagrams.station.nominal_configuration).
+    q_nominal: np.ndarray | None = None
 
 
 @dataclass
@@ -65,13 +69,18 @@ RobotFactory = Callable[[DiagramBuilder, RobotSetup], RobotHandles]
 
 
 def kr6_robot(builder: DiagramBuilder, setup: RobotSetup) -> RobotHandles:
-    """The KR6 MultibodyPlant with its IndustrialController (as in diagrams.station)."""
+    """The KR6 MultibodyPlant with its industrial controller (as in diagrams.station)."""
     plant, _ = AddMultibodyPlantSceneGraph(builder, setup.rates.plant_time_step_s)
     # A payload body always exists (tiny mass if none) so a run can change its mass.
     kr6 = add_kr6(plant, X_WB=setup.X_WB, payload_kg=max(setup.payload_kg, 1e-6))
     plant.Finalize()
+    q_nominal = setup.q_nominal
+    if q_nominal is None and setup.controller.implementation == "drake":
+        q_nominal = default_working_configuration(setup.X_WB)
     controller = builder.AddSystem(
-        IndustrialController(plant, kr6, setup.controller, setup.rates.interface_period_s)
+        make_industrial_controller(
+            plant, kr6, setup.controller, setup.rates.interface_period_s, q_nominal
+        )
     )
     builder.Connect(plant.get_state_output_port(kr6), controller.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("torque"), plant.get_actuation_input_port(kr6))
@@ -79,6 +88,7 @@ def kr6_robot(builder: DiagramBuilder, setup: RobotSetup) -> RobotHandles:
 
     def set_initial(root: Context, q0: np.ndarray) -> None:
         plant.SetPositions(plant.GetMyMutableContextFromRoot(root), kr6, q0)
+        controller.set_initial_state(root, q0)
 
     def set_payload(root: Context, mass_kg: float) -> None:
         payload.SetMass(plant.GetMyMutableContextFromRoot(root), max(mass_kg, 1e-6))
@@ -410,6 +420,7 @@ def learn(
         "payload_kg": setup.payload_kg,
         "controller_time_constant_s": setup.controller.time_constant_s,
         "controller_dead_time_cycles": setup.controller.dead_time_cycles,
+        "controller_implementation": setup.controller.implementation,
         "inverse_model_residual_rms_rad": [float(x) for x in residuals[0]],
         "validation_joint_mean_rad": [e["joint_mean_rad"] for e in errors],
         "validation_tcp_mean_m": [e["tcp_mean_m"] for e in errors],

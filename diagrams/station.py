@@ -18,6 +18,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
@@ -28,6 +29,11 @@ from diagrams.scenario import Scenario
 from diagrams.visualization import add_camera_frustum
 from systems.camera import add_camera
 from systems.industrial_controller import IndustrialController
+from systems.industrial_controller_drake import (
+    DrakeIndustrialController,
+    make_industrial_controller,
+)
+from systems.reference_path import ReferencePath, check_reachable
 from systems.workpiece import Workpiece, register_textured_floor, register_workpiece
 
 
@@ -43,14 +49,24 @@ class Station:
     plant: MultibodyPlant
     scene_graph: SceneGraph
     kr6: ModelInstanceIndex
-    controller: IndustrialController
+    controller: DrakeIndustrialController | IndustrialController
     has_camera: bool
 
     def set_initial_positions(self, root_context, q0) -> None:
-        """Put the arm at ``q0`` at rest (before `Simulator.Initialize`, which latches it)."""
+        """Put the arm at ``q0`` at rest and the controller's command buffer there, so it
+        holds still until commands arrive (before `Simulator.Initialize`)."""
         plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
         self.plant.SetPositions(plant_context, self.kr6, q0)
         self.plant.SetVelocities(plant_context, self.kr6, [0.0] * len(q0))
+        self.controller.set_initial_state(root_context, q0)
+
+
+def nominal_configuration(scenario: Scenario) -> np.ndarray:
+    """The scenario's start configuration (start of its reference path): where the Drake
+    controller takes the diagonal inertia that scales its velocity loop."""
+    path = ReferencePath(scenario.reference_path)
+    _, q = check_reachable(path, scenario.robot.X_WB(), scenario.rates.interface_period_s)
+    return q[0]
 
 
 def make_station(
@@ -59,11 +75,14 @@ def make_station(
     with_camera: bool = True,
     meshcat: Meshcat | None = None,
     asset_dir: Path | None = None,
+    q_nominal: np.ndarray | None = None,
 ) -> Station:
     """Build the station diagram for ``scenario``.
 
     ``workpiece`` (the true one, from `systems.workpiece.build_workpiece`) is added as
     geometry that the camera sees; ``asset_dir`` receives its generated mesh.
+    ``q_nominal``: the Drake controller's inertia configuration (default:
+    `nominal_configuration`).
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.rates.plant_time_step_s)
@@ -77,12 +96,15 @@ def make_station(
         add_camera_frustum(plant, scenario.camera, asset_dir or _scratch_dir())
     plant.Finalize()
 
+    if q_nominal is None and scenario.industrial_controller.implementation == "drake":
+        q_nominal = nominal_configuration(scenario)
     controller = builder.AddSystem(
-        IndustrialController(
+        make_industrial_controller(
             plant,
             kr6,
             scenario.industrial_controller,
             interface_period_s=scenario.rates.interface_period_s,
+            q_nominal=q_nominal,
         )
     )
     controller.set_name("industrial_controller")

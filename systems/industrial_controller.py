@@ -37,6 +37,8 @@ from pydrake.systems.framework import (
 from systems.interfaces import NUM_JOINTS
 from systems.rates import DEFAULT_RATES
 
+IMPLEMENTATIONS = ("drake", "python")
+
 
 @dataclass
 class IndustrialControllerConfig:
@@ -60,9 +62,17 @@ class IndustrialControllerConfig:
     limit_speed: bool = True
     # Clip the torque to the actuators' effort limits.
     limit_torque: bool = True
+    # "drake": the loop built from Drake's C++ systems (systems.industrial_controller_drake,
+    # nothing evaluated in Python per plant step, diagonal inertia at a nominal
+    # configuration); "python": the IndustrialController below, the reference.
+    implementation: str = "drake"
 
     def validate(self) -> None:
         p = "industrial_controller"
+        if self.implementation not in IMPLEMENTATIONS:
+            raise ValueError(
+                f"{p}.implementation must be one of {IMPLEMENTATIONS}, got {self.implementation!r}"
+            )
         if not 0.005 <= self.time_constant_s <= 1.0:
             raise ValueError(
                 f"{p}.time_constant_s must be in [0.005, 1], got {self.time_constant_s}"
@@ -173,6 +183,45 @@ def observer_update(
 
 
 # ---------------------------------------------------------------------------------------
+# The robot's joints in the plant.
+
+
+@dataclass
+class RobotJoints:
+    """Where the robot's joints are in the plant, and their limits (A1..A6 order)."""
+
+    q_index: np.ndarray  # into the plant's q
+    v_index: np.ndarray  # into the plant's v
+    actuator_v: np.ndarray  # actuation-port entry i drives local joint actuator_v[i]
+    effort_limit: np.ndarray  # N·m
+    v_max: np.ndarray  # rad/s
+
+
+def robot_joints(plant: MultibodyPlant, instance: ModelInstanceIndex) -> RobotJoints:
+    """The controlled instance's joints, actuators and limits; it must have 6 of each."""
+    v_index = plant.GetVelocitiesFromArray(instance, np.arange(plant.num_velocities()))
+    q_index = plant.GetPositionsFromArray(instance, np.arange(plant.num_positions()))
+    if len(v_index) != NUM_JOINTS or len(q_index) != NUM_JOINTS:
+        raise ValueError(
+            f"the controlled model instance must have {NUM_JOINTS} joints, "
+            f"got nq={len(q_index)}, nv={len(v_index)}"
+        )
+    actuators = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(instance)]
+    if len(actuators) != NUM_JOINTS:
+        raise ValueError(f"the model instance must have {NUM_JOINTS} actuators")
+    v_start_to_local = {int(full): local for local, full in enumerate(v_index.astype(int))}
+    actuator_v = np.array(
+        [v_start_to_local[a.joint().velocity_start()] for a in actuators], dtype=int
+    )
+    effort_limit = np.zeros(NUM_JOINTS)
+    v_max = np.zeros(NUM_JOINTS)
+    for a, local in zip(actuators, actuator_v, strict=True):
+        effort_limit[local] = a.effort_limit()
+        v_max[local] = a.joint().velocity_upper_limits()[0]
+    return RobotJoints(q_index.astype(int), v_index.astype(int), actuator_v, effort_limit, v_max)
+
+
+# ---------------------------------------------------------------------------------------
 # The LeafSystem.
 
 
@@ -218,28 +267,10 @@ class IndustrialController(LeafSystem):
             )
         self._dt = float(dt)
 
-        nv_all = plant.num_velocities()
-        self._v_index = plant.GetVelocitiesFromArray(instance, np.arange(nv_all)).astype(int)
-        nq_all = plant.num_positions()
-        self._q_index = plant.GetPositionsFromArray(instance, np.arange(nq_all)).astype(int)
-        if len(self._v_index) != NUM_JOINTS or len(self._q_index) != NUM_JOINTS:
-            raise ValueError(
-                f"the controlled model instance must have {NUM_JOINTS} joints, "
-                f"got nq={len(self._q_index)}, nv={len(self._v_index)}"
-            )
-        # Actuator order of the instance's actuation port, as indices into its v.
-        actuators = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(instance)]
-        if len(actuators) != NUM_JOINTS:
-            raise ValueError(f"the model instance must have {NUM_JOINTS} actuators")
-        v_start_to_local = {int(full): local for local, full in enumerate(self._v_index)}
-        self._actuator_v = np.array(
-            [v_start_to_local[a.joint().velocity_start()] for a in actuators], dtype=int
-        )
-        self._effort_limit = np.zeros(NUM_JOINTS)
-        self._v_max = np.zeros(NUM_JOINTS)
-        for a, local in zip(actuators, self._actuator_v, strict=True):
-            self._effort_limit[local] = a.effort_limit()
-            self._v_max[local] = a.joint().velocity_upper_limits()[0]
+        joints = robot_joints(plant, instance)
+        self._q_index, self._v_index = joints.q_index, joints.v_index
+        self._actuator_v = joints.actuator_v
+        self._effort_limit, self._v_max = joints.effort_limit, joints.v_max
         self._position_gain = 1.0 / config.time_constant_s
         self._velocity_gain = config.velocity_bandwidth_rad_s
         self._v_limit = self._v_max if config.limit_speed else None
@@ -295,6 +326,10 @@ class IndustrialController(LeafSystem):
     def v_max(self) -> np.ndarray:
         """Per joint (A1..A6), rad/s."""
         return self._v_max.copy()
+
+    def set_initial_state(self, context: Context, q0: np.ndarray) -> None:
+        """Nothing to do: the initialization event latches the measured q (interface shared
+        with the Drake implementation, whose state must be set from q0)."""
 
     def _buffer(self, context: Context) -> np.ndarray:
         value = context.get_discrete_state(self._buffer_index).value()

@@ -3,11 +3,16 @@
 DESIGN.md §4.2: the closed loop from q_c to q_a behaves like a real robot: time constant
 50-120 ms, dead time of one or two interface cycles, no steady-state error at rest
 (gravity included), torque and speed limits respected, couplings from the dynamics.
+The behaviour tests run on the default implementation (Drake systems); the Python
+reference is checked against it.
 """
+
+import dataclasses
 
 import numpy as np
 import pytest
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource, VectorLogSink
@@ -16,13 +21,19 @@ from pydrake.trajectories import PiecewisePolynomial
 from diagrams.robot import add_kr6
 from systems import kinematics
 from systems.industrial_controller import (
-    IndustrialController,
     IndustrialControllerConfig,
     interpolated_reference,
     observer_update,
     position_loop,
     predict_velocity,
     shift_command_buffer,
+)
+from systems.industrial_controller_drake import (
+    DrakeIndustrialController,
+    accumulator_matrices,
+    latch_matrices,
+    make_industrial_controller,
+    observer_matrices,
 )
 from systems.rates import RatesConfig
 from systems.reference_path import ReferencePath, ReferencePathConfig, check_reachable
@@ -37,9 +48,13 @@ STEP_DEG = [0.5, 1.0, 1.0, 5.0, 5.0, 5.0]
 
 
 class Rig:
-    """Plant + controller + a q_c source, with 1 ms logs of state and torque."""
+    """Plant + controller + a q_c source, with 1 ms logs of state and torque. The Drake
+    controller's nominal configuration is q0."""
 
-    def __init__(self, source, q0, config=None, payload_kg=None):
+    def __init__(self, source, q0, config=None, payload_kg=None, implementation=None):
+        config = config or IndustrialControllerConfig()
+        if implementation is not None:
+            config = dataclasses.replace(config, implementation=implementation)
         builder = DiagramBuilder()
         plant, _ = AddMultibodyPlantSceneGraph(builder, RATES.plant_time_step_s)
         # With payload_kg, the model (and so the controller) knows a 1 g payload while the
@@ -47,7 +62,7 @@ class Rig:
         kr6 = add_kr6(plant, payload_kg=0.0 if payload_kg is None else 1e-3)
         plant.Finalize()
         self.controller = builder.AddSystem(
-            IndustrialController(plant, kr6, config, interface_period_s=T_IPO)
+            make_industrial_controller(plant, kr6, config, interface_period_s=T_IPO, q_nominal=q0)
         )
         src = builder.AddSystem(source)
         builder.Connect(src.get_output_port(), self.controller.GetInputPort("q_c"))
@@ -64,6 +79,7 @@ class Rig:
         context = self.simulator.get_mutable_context()
         plant_context = plant.GetMyMutableContextFromRoot(context)
         plant.SetPositions(plant_context, kr6, q0)
+        self.controller.set_initial_state(context, q0)
         if payload_kg is not None:
             plant.GetBodyByName("payload", kr6).SetMass(plant_context, payload_kg)
 
@@ -159,12 +175,99 @@ def test_observer_estimates_a_constant_load_without_winding_up():
         ("dead_time_cycles", -1),
         ("dead_time_cycles", 1.5),
         ("observer_bandwidth_rad_s", -1.0),
+        ("implementation", "matlab"),
     ],
 )
 def test_validate_names_the_field(field, value):
     config = IndustrialControllerConfig(**{field: value})
     with pytest.raises(ValueError, match=f"industrial_controller.{field}"):
         config.validate()
+
+
+def test_drake_matrices_are_the_python_law():
+    """The Drake systems' matrices, iterated by hand, give the Python law's reference and
+    observer update (pre-update semantics: every update at t reads the values before t)."""
+    N, D = 12, 1
+    latch, acc = latch_matrices(D, N), accumulator_matrices()
+    rng = np.random.default_rng(0)
+    commands = rng.standard_normal((4, 6))
+    x_latch = np.tile(np.zeros(6), D + 2)
+    buffer = np.zeros((D + 2, 6))
+    r = np.zeros(6)
+    for k, q_c in enumerate(commands):
+        for j in range(N):
+            # Plant step at t_k + j h (j = 0 is the latch instant, before the latch).
+            u = latch.C @ x_latch
+            q_ref = acc.C @ r + acc.D @ u
+            expected = interpolated_reference(buffer, 1.0 if j == 0 else j / N)
+            if k == 0 and j == 0:
+                expected = np.zeros(6)
+            np.testing.assert_allclose(q_ref, expected, atol=1e-14)
+            r = acc.A @ r + acc.B @ u
+            if j == 0:
+                x_latch = latch.A @ x_latch + latch.B @ q_c
+                buffer = shift_command_buffer(buffer, q_c)
+        np.testing.assert_allclose(x_latch.reshape(D + 2, 6), buffer, atol=0)
+    M, dt, bw = rng.uniform(0.5, 200.0, 6), 0.001, 4.0
+    obs = observer_matrices(M, dt, bw, np.arange(6))
+    d, v_pred, v, tau, hold = (rng.standard_normal(6) for _ in range(5))
+    x = np.concatenate([d, v_pred])
+    x_next = obs.A @ x + obs.B @ np.concatenate([np.zeros(6), v, tau, hold])
+    np.testing.assert_allclose(x_next[:6], observer_update(d, v, v_pred, M, dt, bw))
+    np.testing.assert_allclose(x_next[6:], predict_velocity(v, tau, hold, M, dt))
+
+
+def test_drake_controller_names_a_plant_it_cannot_control():
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, RATES.plant_time_step_s)
+    kr6 = add_kr6(plant)
+    plant.AddRigidBody(
+        "loose_box",
+        plant.AddModelInstance("loose"),
+        SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1),
+    )
+    plant.Finalize()
+    with pytest.raises(ValueError, match="only joints are the robot's"):
+        DrakeIndustrialController(plant, kr6)
+
+
+def _q_a_difference(source_factory, q0, duration):
+    """max |q_a(drake) - q_a(python)| per joint over a run."""
+    runs = [
+        Rig(source_factory(), q0, implementation=name).run(duration) for name in ("drake", "python")
+    ]
+    return np.abs(runs[0].q - runs[1].q).max(axis=0)
+
+
+@pytest.mark.parametrize("joint", range(6))
+def test_drake_and_python_implementations_agree_on_steps(joint):
+    """Same law, same timing: at the nominal configuration (inertia as the Python one's) the
+    step responses agree to 1e-4 of the step (measured: 1e-5 or less)."""
+    step = np.radians(STEP_DEG[joint])
+    q_c = Q0.copy()
+    q_c[joint] += step
+    diff = _q_a_difference(lambda: ConstantVectorSource(q_c), Q0, 0.5)
+    print(f"A{joint + 1} step: max |q_a drake - q_a python| / step = {diff.max() / step:.1e}")
+    assert diff.max() < 1e-4 * step
+
+
+def test_drake_and_python_implementations_agree_on_the_circle():
+    """On the circle at 0.7 m/s diag M(q) varies (A1 by 1.6x); the Drake loop scales with
+    diag M at the start: q_a differs by less than 2e-4 rad (measured 8e-5), against a
+    feedback-only lag of ~0.1 s at up to ~1 rad/s."""
+    from pydrake.math import RigidTransform
+
+    path = ReferencePath(ReferencePathConfig())
+    times, q_path = check_reachable(path, RigidTransform(), T_IPO)
+    diff = _q_a_difference(
+        lambda: TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, q_path.T)),
+        q_path[0],
+        path.duration,
+    )
+    print(
+        f"circle: max |q_a drake - q_a python| per joint (rad) {np.array2string(diff, precision=1)}"
+    )
+    assert diff.max() < 2e-4
 
 
 def test_holds_still_against_gravity():
