@@ -237,6 +237,17 @@ def _compare(q_d, params, interval=None):
 STALE = "re-learn the parameter file: `tiltrack learn-ff` (python -m diagrams.learn_feedforward)"
 
 
+def test_default_parameter_file_was_learned_against_the_default_controller(default_params):
+    """The file records the controller it was learned on: implementation, time constant
+    and dead time must be the default controller's."""
+    from systems.industrial_controller import IndustrialControllerConfig
+
+    controller, info = IndustrialControllerConfig(), default_params.info
+    assert info.get("controller_implementation") == controller.implementation, STALE
+    assert info.get("controller_time_constant_s") == controller.time_constant_s, STALE
+    assert info.get("controller_dead_time_cycles") == controller.dead_time_cycles, STALE
+
+
 def test_kr6_reference_circle_feedforward_vs_feedback(default_params):
     """The circle at 0.7 m/s (ReferencePath default): feedforward at least 5x better than
     feedback only in joint and tcp error; mean tcp error below 0.1 mm."""
