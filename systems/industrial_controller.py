@@ -20,7 +20,7 @@ off-diagonal inertia and Coriolis terms of the multibody dynamics act as disturb
 as on a real arm. The control law is in pure functions so tests can call it directly.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -66,12 +66,27 @@ class IndustrialControllerConfig:
     # nothing evaluated in Python per plant step, diagonal inertia at a nominal
     # configuration); "python": the IndustrialController below, the reference.
     implementation: str = "drake"
+    # Drake implementation only: the joints (1..6) whose velocity loop and observer scale
+    # with M_ii(q) at every step (two inverse dynamics for all of them together, ~7 us
+    # each per plant step; their mutual coupling inertias are taken at the nominal
+    # configuration, so list nearly decoupled joints: A1 and A2, whose M_ii vary most).
+    # The others use M_ii at the nominal configuration. The Python one: diag M(q) for all.
+    configuration_inertia_joints: list[int] = field(default_factory=lambda: [1, 2])
 
     def validate(self) -> None:
         p = "industrial_controller"
         if self.implementation not in IMPLEMENTATIONS:
             raise ValueError(
                 f"{p}.implementation must be one of {IMPLEMENTATIONS}, got {self.implementation!r}"
+            )
+        joints = self.configuration_inertia_joints
+        if not (
+            all(isinstance(j, int) and 1 <= j <= NUM_JOINTS for j in joints)
+            and len(set(joints)) == len(joints)
+        ):
+            raise ValueError(
+                f"{p}.configuration_inertia_joints must be distinct joint numbers in "
+                f"1..{NUM_JOINTS}, got {joints}"
             )
         if not 0.005 <= self.time_constant_s <= 1.0:
             raise ValueError(

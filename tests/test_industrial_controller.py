@@ -176,6 +176,8 @@ def test_observer_estimates_a_constant_load_without_winding_up():
         ("dead_time_cycles", 1.5),
         ("observer_bandwidth_rad_s", -1.0),
         ("implementation", "matlab"),
+        ("configuration_inertia_joints", [0]),
+        ("configuration_inertia_joints", [1, 1]),
     ],
 )
 def test_validate_names_the_field(field, value):
@@ -208,13 +210,26 @@ def test_drake_matrices_are_the_python_law():
                 x_latch = latch.A @ x_latch + latch.B @ q_c
                 buffer = shift_command_buffer(buffer, q_c)
         np.testing.assert_allclose(x_latch.reshape(D + 2, 6), buffer, atol=0)
-    M, dt, bw = rng.uniform(0.5, 200.0, 6), 0.001, 4.0
-    obs = observer_matrices(M, dt, bw, np.arange(6))
-    d, v_pred, v, tau, hold = (rng.standard_normal(6) for _ in range(5))
-    x = np.concatenate([d, v_pred])
-    x_next = obs.A @ x + obs.B @ np.concatenate([np.zeros(6), v, tau, hold])
-    np.testing.assert_allclose(x_next[:6], observer_update(d, v, v_pred, M, dt, bw))
-    np.testing.assert_allclose(x_next[6:], predict_velocity(v, tau, hold, M, dt))
+    # The observer: the residual of observer_update with predict_velocity's speed. The
+    # configuration joints (A1, A2 here) get w = M(q) E (v - v_prev) / dt + tau_g from an
+    # inverse dynamics; their mutual coupling is taken out at M0, the others use M0_ii.
+    dt, bw, joints = 0.001, 4.0, [0, 1]
+    M0 = rng.uniform(0.5, 200.0, 6) * np.eye(6) + rng.uniform(-0.5, 0.5, (6, 6))
+    M0 = 0.5 * (M0 + M0.T)
+    M_q = M0.copy()
+    M_q[joints, joints] = rng.uniform(0.5, 200.0, 2)
+    E = np.diag(np.isin(np.arange(6), joints).astype(float))
+    obs = observer_matrices(joints, M0, dt, bw, True, np.arange(6))
+    d_hat, v_prev, tau_prev, hold_prev, v, tau, hold = (rng.standard_normal(6) for _ in range(7))
+    w = M_q @ E @ (v - v_prev) / dt + hold
+    x = np.concatenate([d_hat, v_prev, tau_prev - hold_prev])
+    x_next = obs.A @ x + obs.B @ np.concatenate([np.zeros(6), v, tau, hold, w])
+    M = np.diag(M_q)
+    v_pred = predict_velocity(v_prev, tau_prev, hold_prev, M, dt)
+    np.testing.assert_allclose(x_next[:6], observer_update(d_hat, v, v_pred, M, dt, bw))
+    np.testing.assert_allclose(x_next[6:12], v)
+    np.testing.assert_allclose(x_next[12:], tau - hold)
+    np.testing.assert_allclose(obs.C @ x_next, x_next[:12])
 
 
 def test_drake_controller_names_a_plant_it_cannot_control():
@@ -231,18 +246,19 @@ def test_drake_controller_names_a_plant_it_cannot_control():
         DrakeIndustrialController(plant, kr6)
 
 
-def _q_a_difference(source_factory, q0, duration):
+def _q_a_difference(source_factory, q0, duration, config=None):
     """max |q_a(drake) - q_a(python)| per joint over a run."""
     runs = [
-        Rig(source_factory(), q0, implementation=name).run(duration) for name in ("drake", "python")
+        Rig(source_factory(), q0, config, implementation=name).run(duration)
+        for name in ("drake", "python")
     ]
     return np.abs(runs[0].q - runs[1].q).max(axis=0)
 
 
 @pytest.mark.parametrize("joint", range(6))
 def test_drake_and_python_implementations_agree_on_steps(joint):
-    """Same law, same timing: at the nominal configuration (inertia as the Python one's) the
-    step responses agree to 1e-4 of the step (measured: 1e-5 or less)."""
+    """Same law, same timing: the step responses agree to 1e-4 of the step (measured 1e-6
+    or less; a timing difference of one plant step would show as ~1e-2)."""
     step = np.radians(STEP_DEG[joint])
     q_c = Q0.copy()
     q_c[joint] += step
@@ -251,23 +267,35 @@ def test_drake_and_python_implementations_agree_on_steps(joint):
     assert diff.max() < 1e-4 * step
 
 
-def test_drake_and_python_implementations_agree_on_the_circle():
-    """On the circle at 0.7 m/s diag M(q) varies (A1 by 1.6x); the Drake loop scales with
-    diag M at the start: q_a differs by less than 2e-4 rad (measured 8e-5), against a
-    feedback-only lag of ~0.1 s at up to ~1 rad/s."""
+@pytest.mark.parametrize(
+    "joints, tolerance",
+    [
+        # A1 and A2 scaled with M_ii(q) (the default): measured 6.5e-6 rad (A4).
+        ([1, 2], 2e-5),
+        # All joints at the nominal inertia (the fastest loop): measured 8e-5 rad.
+        ([], 2e-4),
+    ],
+)
+def test_drake_and_python_implementations_agree_on_the_circle(joints, tolerance):
+    """On the circle at 0.7 m/s M_ii(q) of A1 and A2 vary by 1.6x and 1.5x; q_a of the two
+    implementations agree to ``tolerance`` rad against a feedback-only lag of ~0.1 s at up
+    to ~1 rad/s, closer with the configuration inertia."""
     from pydrake.math import RigidTransform
 
     path = ReferencePath(ReferencePathConfig())
     times, q_path = check_reachable(path, RigidTransform(), T_IPO)
+    config = IndustrialControllerConfig(configuration_inertia_joints=joints)
     diff = _q_a_difference(
         lambda: TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, q_path.T)),
         q_path[0],
         path.duration,
+        config,
     )
     print(
-        f"circle: max |q_a drake - q_a python| per joint (rad) {np.array2string(diff, precision=1)}"
+        f"circle, configuration inertia {joints}: max |q_a drake - q_a python| per joint "
+        f"(rad) {np.array2string(diff, precision=1)}"
     )
-    assert diff.max() < 2e-4
+    assert diff.max() < tolerance
 
 
 def test_holds_still_against_gravity():
