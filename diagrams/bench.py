@@ -14,9 +14,10 @@ callbacks it triggers):
 - vision: the vision system, or the geometric sensor (projection + the vision's fit);
 - planner: the planner's plan cache and update (corrections, IK over the horizon);
 - feedforward: the feedforward controller's update;
-- plant_controller: the industrial controller's callbacks plus the MultibodyPlant's own
-  (C++) step, measured by simulating the loop's station alone (commands held) and
-  subtracting the controller's callbacks there;
+- plant_controller: the MultibodyPlant's (C++) step plus the industrial controller,
+  measured by simulating the loop's station alone (commands held). The default
+  controller (implementation "drake") is Drake systems only, in that station time; with
+  the Python reference its timed callbacks are subtracted there and added from the loop;
 - other: the rest (Drake's event dispatch, loggers, the measurement log), by difference.
 
 The micro-benchmarks of the camera, vision and feedforward modules are included. Results
@@ -144,8 +145,9 @@ def _simulate(experiment: Experiment, duration: float) -> tuple[float, Simulator
 
 
 def _plant_seconds(experiment: Experiment, duration: float, timer: PartTimer) -> float:
-    """Wall time of the MultibodyPlant's own steps over ``duration``: the station alone,
-    commands held at the start, minus the (timed) controller callbacks."""
+    """Wall time of the plant and the (C++) controller over ``duration``: the station
+    alone, commands held at the start, minus the timed Python controller callbacks (none
+    with the Drake controller)."""
     station = experiment.station
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()
@@ -200,6 +202,7 @@ def bench_loop(
     result = {
         "sensor": sensor,
         "method": method,
+        "controller": scenario.industrial_controller.implementation,
         "sim_s": duration,
         "build_s": build_s,
         "wall_s": wall,
@@ -234,9 +237,11 @@ def micro_benchmarks(frames: int, rendered: tuple[Experiment, Simulator] | None 
 def format_table(result: dict) -> str:
     loops = result["loops"]
     names = [name for name in LOOPS if name in loops]
+    controllers = sorted({loops[name].get("controller", "?") for name in names})
     lines = [
         f"tiltrack bench: {result['scenario']} / {result['method']}, "
-        f"{result['sim_s']:g} s simulated per loop, {result['machine']['cpus']} CPUs"
+        f"{result['sim_s']:g} s simulated per loop, {result['machine']['cpus']} CPUs, "
+        f"industrial controller: {', '.join(controllers)}"
     ]
     lines.append(f"{'loop':<11}{'build s':>9}{'wall s':>9}{'wall/sim s':>12}{'x real time':>13}")
     for name in names:

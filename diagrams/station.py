@@ -32,6 +32,7 @@ from systems.industrial_controller import IndustrialController
 from systems.industrial_controller_drake import (
     DrakeIndustrialController,
     make_industrial_controller,
+    own_context,
 )
 from systems.reference_path import ReferencePath, check_reachable
 from systems.workpiece import Workpiece, register_textured_floor, register_workpiece
@@ -52,13 +53,17 @@ class Station:
     controller: DrakeIndustrialController | IndustrialController
     has_camera: bool
 
-    def set_initial_positions(self, root_context, q0) -> None:
+    def set_initial_positions(self, context, q0) -> None:
         """Put the arm at ``q0`` at rest and the controller's command buffer there, so it
-        holds still until commands arrive (before `Simulator.Initialize`)."""
-        plant_context = self.plant.GetMyMutableContextFromRoot(root_context)
+        holds still until commands arrive (before `Simulator.Initialize`). ``context``: the
+        station's own or the root context of a diagram that contains it."""
+        station_context = own_context(self.diagram, context)
+        plant_context = self.diagram.GetMutableSubsystemContext(self.plant, station_context)
         self.plant.SetPositions(plant_context, self.kr6, q0)
         self.plant.SetVelocities(plant_context, self.kr6, [0.0] * len(q0))
-        self.controller.set_initial_state(root_context, q0)
+        self.controller.set_initial_state(
+            self.diagram.GetMutableSubsystemContext(self.controller, station_context), q0
+        )
 
 
 def nominal_configuration(scenario: Scenario) -> np.ndarray:

@@ -39,7 +39,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem, System
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     LinearSystem,
@@ -430,10 +430,19 @@ class DrakeIndustrialController(Diagram):
 
     def set_initial_state(self, context: Context, q0: np.ndarray) -> None:
         """Hold the arm at rest at ``q0``: buffer and accumulator at q0, observer at zero.
-        ``context`` is this controller's context (or the root context of its diagram)."""
-        own = self.GetMyMutableContextFromRoot(context)
+        ``context``: this controller's own context or the root context of its diagram."""
+        own = own_context(self, context)
         for system, x0 in self._initial_states(q0):
             self.GetMutableSubsystemContext(system, own).SetDiscreteState(x0)
+
+
+def own_context(system: System, context: Context) -> Context:
+    """``context`` if it is ``system``'s own, else ``system``'s in that root context."""
+    try:
+        system.ValidateContext(context)
+    except RuntimeError:
+        return system.GetMyMutableContextFromRoot(context)
+    return context
 
 
 def make_industrial_controller(

@@ -45,9 +45,11 @@ def test_parts_are_measured_where_they_run(result):
     assert geometric["parts"]["rendering"]["per_sim_s"] == 0.0
     assert geometric["parts"]["distortion_noise"]["per_sim_s"] == 0.0
     assert geometric["parts"]["vision"]["per_sim_s"] > 0.0
-    # Every timed callback ran: 1 kHz controller, 83 Hz planner and feedforward, 50 Hz camera.
+    # Every timed callback ran: 83 Hz planner and feedforward, 50 Hz camera; the default
+    # industrial controller evaluates nothing in Python (Drake systems only).
     for loop in (rendered, geometric):
-        assert loop["calls"]["controller"] > 100
+        assert loop["controller"] == "drake"
+        assert "controller" not in loop["calls"]
         assert loop["calls"]["planner"] >= 5
         assert loop["calls"]["feedforward"] >= 5
     assert rendered["calls"]["rendering"] >= 3
