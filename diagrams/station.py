@@ -68,7 +68,7 @@ class Station:
 
 def nominal_configuration(scenario: Scenario) -> np.ndarray:
     """The scenario's start configuration (start of its reference path): where the Drake
-    controller takes the diagonal inertia that scales its velocity loop."""
+    controller takes the inertia M_ii of the joints whose loop does not scale with M(q)."""
     path = ReferencePath(scenario.reference_path)
     _, q = check_reachable(path, scenario.robot.X_WB(), scenario.rates.interface_period_s)
     return q[0]

@@ -195,7 +195,8 @@ class DrakeIndustrialController(Diagram):
     out "torque" (6, actuation-port order).
 
     ``plant`` (finalized, the robot its only model with joints) gives the gravity torque,
-    the limits and diag M at ``q_nominal`` (default: the plant's default positions).
+    the limits, M_ii(q) of ``config.configuration_inertia_joints`` and M at ``q_nominal``
+    (default: the plant's default positions) for the others and the mutual couplings.
     """
 
     def __init__(
