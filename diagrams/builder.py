@@ -159,6 +159,7 @@ def build_experiment(
             rates.interface_period_s,
             q_initial,
             nominal_guide_x=float(workpiece.nominal_guide_R[0]),
+            nominal_guide_z=float(workpiece.nominal_guide_R[2]),
         )
     builder.AddNamedSystem("planner", planner)
     if sensor is not None:

@@ -45,6 +45,7 @@ from systems.planner_math import (
     fit_correction_polynomials,
     horizon_sample_indices,
     oblique_nominal_lines,
+    silhouette_nominal_lines,
     solve_one_line,
     solve_two_lines,
 )
@@ -80,6 +81,12 @@ class PlannerConfig:
     # the reference path (an extension of the paper's rigid nominal points; needs the
     # workpiece's guide point, see PathPlanner).
     oblique_cut: bool = True
+    # With oblique_cut, for a tube's boundary lines: take the nominal lines as the tube's
+    # silhouette generators along the line's lateral AND vertical slope, seen from the
+    # camera of each solve, for the axis at its estimated place (another extension, see
+    # planner_math.silhouette_nominal_lines; needs the guide's height too). False: only
+    # the lateral widening sqrt(1 + slope²) of oblique_nominal_lines.
+    silhouette_cut: bool = True
 
     def validate(self) -> None:
         p = "planner"
@@ -298,6 +305,9 @@ class PathPlanner(_HorizonPlanner):
     KR6's closed-form IK with the tool ``X_FT``. ``nominal_guide_x``: the lateral position
     of the workpiece's guide (a tube's axis) in R; with it (and ``config.oblique_cut``)
     each solve is repeated with the nominal lines of the oblique cut at the line's slope.
+    ``nominal_guide_z``: the guide's height in R; with it (and ``config.silhouette_cut``)
+    the repeated solve takes the tube's silhouette for the line's lateral and vertical
+    slope, the camera of the solve and the estimated place of the axis.
     """
 
     def __init__(
@@ -311,6 +321,7 @@ class PathPlanner(_HorizonPlanner):
         q_initial,
         ik: IkFunction | None = None,
         nominal_guide_x: float | None = None,
+        nominal_guide_z: float | None = None,
     ):
         config.validate()
         self._config = config
@@ -325,6 +336,19 @@ class PathPlanner(_HorizonPlanner):
         self._guide_x = (
             float(nominal_guide_x) if config.oblique_cut and max(offsets) > 1e-9 else None
         )
+        # The silhouette model: the tube's radius and each line's side from the nominal lines
+        # (they are its silhouette, so they lie one radius from the axis).
+        self._silhouette = None
+        if self._guide_x is not None and config.silhouette_cut and nominal_guide_z is not None:
+            p_RG = np.array([self._guide_x, 0.0, float(nominal_guide_z)])
+            radii = [float(np.linalg.norm(p - p_RG)) for p in self._nominal]
+            if max(radii) - min(radii) > 1e-6 * max(radii):
+                raise ValueError(
+                    f"planner.silhouette_cut: the nominal lines are not one radius from the "
+                    f"guide (distances {radii})"
+                )
+            sides = [1.0 if p[0] > self._guide_x else -1.0 for p in self._nominal]
+            self._silhouette = (p_RG, float(np.mean(radii)), sides)
         if not self._nominal:
             raise ValueError("PathPlanner needs at least one nominal line")
         if config.evaluate_vertical and len(self._nominal) < 2:
@@ -339,16 +363,34 @@ class PathPlanner(_HorizonPlanner):
     # -- corrections from one measurement -------------------------------------------------
 
     def solve(
-        self, measurement: LineMeasurement, X_WR: RigidTransform, heading_slope: float = 0.0
+        self,
+        measurement: LineMeasurement,
+        X_WR: RigidTransform,
+        heading_slope: float = 0.0,
+        vertical_slope: float = 0.0,
+        axis_offset=None,
     ) -> CorrectionResult | str:
         """The correction of one reference pose from one measurement, or why there is none.
 
-        ``heading_slope``: dx_d/ds of the line against the reference path (0: square cut).
+        ``heading_slope``, ``vertical_slope``: dx_d/ds and dz_d/ds of the line against the
+        reference path; ``axis_offset``: the estimated (x_d, z_d). None / 0: the nominal
+        lines as given (the paper's rigid points).
         """
         lines = measurement.lines
         X_RC = X_WR.inverse() @ measurement.X_WC
         nominal = self._nominal
-        if heading_slope and self._guide_x is not None:
+        if self._silhouette is not None and axis_offset is not None:
+            p_RG, radius, sides = self._silhouette
+            nominal = silhouette_nominal_lines(
+                p_RG,
+                radius,
+                sides,
+                X_RC.translation(),
+                heading_slope,
+                vertical_slope if self._config.evaluate_vertical else 0.0,
+                axis_offset,
+            )
+        elif heading_slope and self._guide_x is not None:
             nominal = oblique_nominal_lines(nominal, self._guide_x, heading_slope)
         if self._config.evaluate_vertical:
             if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
@@ -408,13 +450,21 @@ class PathPlanner(_HorizonPlanner):
         )
         if self._guide_x is None:
             return fit
-        # Second pass: the line's slope from the first fit, then the oblique cut's lines.
+        # Second pass: the line's slope (and place) from the first fit, then the oblique
+        # cut's lines.
         speeds = np.array([self._path.speed(times[i]) for i in good_steps])
-        slopes = fit.rates(times[good_steps])[:, 0] / np.maximum(speeds, 1e-9)
+        slopes = fit.rates(times[good_steps]) / np.maximum(speeds, 1e-9)[:, None]
         slopes[speeds < 0.05] = 0.0
+        offsets = fit.evaluate(times[good_steps]) if self._silhouette is not None else None
         refined_steps, refined = [], []
-        for i, slope in zip(good_steps, slopes, strict=True):
-            r = self.solve(measurement, self._path.pose(times[i]), float(slope))
+        for n, (i, slope) in enumerate(zip(good_steps, slopes, strict=True)):
+            r = self.solve(
+                measurement,
+                self._path.pose(times[i]),
+                float(slope[0]),
+                float(slope[1]),
+                None if offsets is None else offsets[n],
+            )
             if not isinstance(r, str) and r.ok and max(abs(r.x_d), abs(r.z_d)) <= limit:
                 refined_steps.append(i)
                 refined.append(r.correction)

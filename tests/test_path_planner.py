@@ -504,3 +504,93 @@ def test_horizon_polynomials_with_vision_fitted_lines(kind, line, amplitude):
     assert len(visible) >= 25
     assert worst < 0.05e-3
     assert min(visible) >= 6
+
+
+def test_silhouette_cut_on_a_raised_tube_with_the_geometric_sensor():
+    """Both boundaries of a bent tube raised in parts (the Table 1 layout), noise-free
+    geometric sensor, the robot on the true path: over the seen horizon the silhouette
+    cut's corrections match the true ones to a fraction of the lateral-only oblique cut's
+    height error, which grows along the horizon (and which the feedforward amplifies)."""
+    from systems.camera import CameraConfig
+    from systems.geometric_sensor import GeometricLineSensor, GeometricSensorConfig
+    from systems.vision import VisionConfig
+    from systems.workpiece import WorkpieceConfig, build_workpiece, intersect_with_reference_plane
+
+    camera = CameraConfig()
+    path = ReferencePath(ReferencePathConfig())  # the scenarios' 300 degree arc
+    workpiece = build_workpiece(
+        WorkpieceConfig(
+            kind="tube",
+            lines=["left", "right"],
+            offset_xy=[0.01, -0.008],
+            bend_amplitudes_m=[0.02],
+            bend_harmonics=[1.5],
+            bend_phases_deg=[225.0],
+            height_amplitude_m=0.03,
+            height_harmonic=1.5,
+            height_phase_deg=225.0,
+        ),
+        path,
+        camera.X_TC(),
+    )
+    vision = VisionConfig(poly_degree=4, poly_max_degree=4, rows_per_line=7, min_points=6)
+    sensor = GeometricLineSensor(
+        vision,
+        camera.true_model(),
+        camera,
+        path,
+        workpiece,
+        X_WB,
+        RATES.camera_period_s,
+        sensor=GeometricSensorConfig(),
+    )
+    nominal = [(n.x_n, n.z_n) for n in workpiece.lines]
+    guide = workpiece.nominal_guide_R
+
+    def planner(silhouette_cut):
+        config = PlannerConfig(evaluate_vertical=True, silhouette_cut=silhouette_cut)
+        return PathPlanner(
+            config,
+            path,
+            nominal,
+            X_WB,
+            kinematics.X_FT,
+            T,
+            Q0,
+            nominal_guide_x=guide[0],
+            nominal_guide_z=guide[2],
+        )
+
+    planners = {True: planner(True), False: planner(False)}
+    errors = {True: [], False: []}
+    t0, t1 = path.constant_speed_interval()
+    q, previous = kinematics.solve_ik(X_WB.inverse() @ path.pose(t0), Q0), None
+    for t in np.arange(t0 + 0.2, t1 - 0.4, 0.03):
+        X_WR = path.pose(t)
+        g = intersect_with_reference_plane(workpiece.guide_W, X_WR) - workpiece.p_RN
+        q = kinematics.solve_ik(X_WB.inverse() @ (X_WR @ RigidTransform([g[0], 0, g[2]])), q)
+        m = sensor.measure(t, np.concatenate([q, np.zeros(NUM_JOINTS)]), previous)
+        previous = m
+        assert m.all_valid
+        times = t + np.arange(planners[True].n_d + 1) * T
+        seen = times[:13]  # the part of the horizon the camera sees
+        truth = np.array(
+            [
+                (intersect_with_reference_plane(workpiece.guide_W, path.pose(ti)) - guide)[::2]
+                for ti in seen
+            ]
+        )
+        for cut, p in planners.items():
+            errors[cut].append(p.corrections_from(m, times).evaluate(seen) - truth)
+    e = {cut: np.abs(np.array(v)) for cut, v in errors.items()}
+    mean = {cut: v.mean(axis=0) for cut, v in e.items()}  # per step: (x, z)
+    print(
+        f"mean |z error| silhouette {mean[True][:, 1].mean() * 1e3:.3f} mm, "
+        f"lateral-only {mean[False][:, 1].mean() * 1e3:.3f} mm; at step 12: "
+        f"{mean[True][12, 1] * 1e3:.3f} / {mean[False][12, 1] * 1e3:.3f} mm"
+    )
+    assert len(errors[True]) >= 40
+    assert mean[True][:, 1].mean() < 0.15e-3
+    assert mean[True][:, 0].mean() < 0.1e-3
+    assert mean[True][:, 1].mean() < 0.4 * mean[False][:, 1].mean()
+    assert mean[True][12, 1] < 0.25 * mean[False][12, 1]

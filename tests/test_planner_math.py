@@ -15,6 +15,7 @@ from systems.planner_math import (
     oblique_nominal_lines,
     pd_servo_error,
     pd_update,
+    silhouette_nominal_lines,
     solve_one_line,
     solve_two_lines,
 )
@@ -300,3 +301,75 @@ def test_oblique_cut_recovers_what_the_rigid_lines_misread(slope):
     print(f"slope {slope}: rigid error {rigid_error * 1e3} mm, oblique {oblique_error * 1e3} mm")
     assert rigid_error[1] > 1e-3  # millimetres of false height
     assert np.all(oblique_error < 1e-6)
+
+
+def test_silhouette_nominal_lines_without_slope_are_the_workpiece_nominal_lines():
+    """Zero slopes and offset, the nominal camera: the workpiece's nominal silhouette."""
+    from systems.camera import CameraMountConfig
+    from systems.workpiece import WorkpieceConfig, nominal_lines
+
+    config = WorkpieceConfig(kind="tube", lines=["left", "right"])
+    p_RG = np.array([0.0, 0.0, 0.1825])
+    p_RC = CameraMountConfig().X_TC().translation()
+    expected = [line.p_RN for line in nominal_lines(config, p_RG, p_RC)]
+    got = silhouette_nominal_lines(p_RG, config.radius, [1, -1], p_RC)
+    np.testing.assert_allclose(np.array(got), np.array(expected), atol=1e-12)
+    assert expected[0][0] > 0.0 > expected[1][0]  # left is the +x_R side
+
+
+def tube_boundary_polys(X_RC, axis_point, direction, radius):
+    """Images of a straight tube's two silhouette lines (left, right) seen from X_RC,
+    made with the workpiece's own silhouette (world z up; here W = R turned about y)."""
+    from systems.workpiece import silhouette_points
+
+    X_WR = RigidTransform(RotationMatrix.MakeYRotation(np.pi))
+    s = np.linspace(-0.4, 0.4, 801)
+    axis_W = X_WR.multiply(axis_point[:, None] + np.outer(direction, s))
+    t_W = np.tile(X_WR.rotation().multiply(direction), (len(s), 1))
+    p_WC = X_WR.multiply(X_RC.translation())
+    polys = []
+    for side in ("left", "right"):
+        p_R = X_WR.inverse().multiply(silhouette_points(axis_W.T, t_W, radius, p_WC, side).T)
+        xi, eta, z = project(X_RC, p_R.T)
+        keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
+        coeffs = np.polyfit(eta[keep], xi[keep], 3)
+        polys.append(LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max())))
+    return polys
+
+
+@pytest.mark.parametrize(
+    ("slope_x", "slope_z", "seed", "misread_mm"),
+    [(0.0, -0.15, 1, 0.2), (0.17, 0.0, 2, 0.0), (0.12, 0.15, 3, 1.0)],
+)
+def test_silhouette_cut_recovers_a_sloped_raised_tube(slope_x, slope_z, seed, misread_mm):
+    """A 35 mm tube shifted and raised, running at a lateral and vertical slope, seen from
+    a camera ahead of or behind the step (a horizon step): with its silhouette's nominal
+    points the two-line solve is exact; the lateral-only oblique cut (good for a lateral
+    slope alone) misreads a vertical slope as height."""
+    rng = np.random.default_rng(seed)
+    X_RC = camera_in_reference(rng, tilt_deg=15)
+    radius, p_RG, correction = 0.0175, np.array([0.0, 0.0, 0.1825]), np.array([0.015, -0.02])
+    direction = np.array([slope_x, 1.0, slope_z]) / np.linalg.norm([slope_x, 1.0, slope_z])
+    axis = p_RG + np.array([correction[0], 0.0, correction[1]])
+    polys = tube_boundary_polys(X_RC, axis, direction, radius)
+    # The paper's rigid points: the silhouette of the nominal tube from the nominal camera
+    # (the camera of this solve moved back to y_R = 0).
+    p_RC_nominal = X_RC.translation() * [1.0, 0.0, 1.0]
+    rigid = silhouette_nominal_lines(p_RG, radius, [1, -1], p_RC_nominal)
+    oblique = solve_two_lines(X_RC, *polys, *oblique_nominal_lines(rigid, 0.0, slope_x))
+    lines = silhouette_nominal_lines(
+        p_RG, radius, [1, -1], X_RC.translation(), slope_x, slope_z, correction
+    )
+    silhouette = solve_two_lines(X_RC, *polys, *lines)
+    assert oblique.ok and silhouette.ok
+    oblique_error = np.abs(oblique.correction - correction)
+    silhouette_error = np.abs(silhouette.correction - correction)
+    print(f"oblique error {oblique_error * 1e3} mm, silhouette {silhouette_error * 1e3} mm")
+    assert oblique_error[1] > misread_mm * 1e-3
+    assert oblique_error[1] < 0.1e-3 or misread_mm > 0.0
+    assert np.all(silhouette_error < 1e-6)
+
+
+def test_silhouette_nominal_lines_reject_a_camera_inside_the_tube():
+    with pytest.raises(ValueError, match="inside the tube"):
+        silhouette_nominal_lines([0.0, 0.0, 0.1], 0.0175, [1, -1], [0.0, 0.5, 0.105])

@@ -20,3 +20,11 @@ workpiece:
   height_phase_deg: 225.0
 planner:
   evaluate_vertical: true
+# Eq. (5) of degree 4 (7 rows, one point to spare): two-line mode reads the tube's apparent
+# width 12x magnified as height (0.1 mm wider: 1.2 mm higher), and a cubic through 5 rows
+# misses the projected boundaries by ~0.1 px, an error that grows along the horizon (README).
+vision:
+  poly_degree: 4
+  poly_max_degree: 4
+  rows_per_line: 7
+  min_points: 6
