@@ -43,6 +43,7 @@ from systems.planner_math import (
     CorrectionResult,
     SolverOptions,
     fit_correction_polynomials,
+    fuse_corrections,
     horizon_sample_indices,
     oblique_nominal_lines,
     silhouette_nominal_lines,
@@ -87,6 +88,13 @@ class PlannerConfig:
     # planner_math.silhouette_nominal_lines; needs the guide's height too). False: only
     # the lateral widening sqrt(1 + slope²) of oblique_nominal_lines.
     silhouette_cut: bool = True
+    # Weight of the newest image in the corrections of the instants the previous good
+    # image saw as well: fused = w new + (1 - w) previous, an exponential average over the
+    # images that saw an instant. 1: each image on its own (the paper). The correction of
+    # an instant is a property of the workpiece, so the average has no lag; it damps the
+    # image noise, which the two-line height reads 12x and the feedforward amplifies (an
+    # extension of the paper).
+    horizon_fusion_weight: float = 1.0
 
     def validate(self) -> None:
         p = "planner"
@@ -114,6 +122,10 @@ class PlannerConfig:
             )
         if not 0 <= self.eta_margin <= 1:
             raise ValueError(f"{p}.eta_margin must be in [0, 1], got {self.eta_margin}")
+        if not 0.0 < self.horizon_fusion_weight <= 1.0:
+            raise ValueError(
+                f"{p}.horizon_fusion_weight must be in (0, 1], got {self.horizon_fusion_weight}"
+            )
         if not 1 <= self.max_newton_iterations <= 100:
             raise ValueError(
                 f"{p}.max_newton_iterations must be in [1, 100], got {self.max_newton_iterations}"
@@ -497,6 +509,10 @@ class PathPlanner(_HorizonPlanner):
         if measurement.sequence != state.last_sequence and measurement.sequence >= 0:
             if measurement.exposure_time > times[0] - cfg.max_measurement_age_s:
                 result = self.corrections_from(measurement, times)
+                recent = exposure >= measurement.exposure_time - cfg.max_measurement_age_s
+                if not isinstance(result, str) and polynomials is not None and recent:
+                    weight, degree = cfg.horizon_fusion_weight, cfg.correction_poly_degree
+                    result = fuse_corrections(result, polynomials, times, weight, degree)
             else:
                 result = "measurement older than max_measurement_age_s"
             if isinstance(result, str):

@@ -363,6 +363,30 @@ def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPol
     )
 
 
+def fuse_corrections(
+    new: CorrectionPolynomials,
+    previous: CorrectionPolynomials,
+    times: np.ndarray,
+    weight: float,
+    degree: int,
+) -> CorrectionPolynomials:
+    """``new`` averaged with ``previous`` over the horizon steps both were fitted on.
+
+    At the steps of ``times`` inside new's fitted times, the corrections are
+    weight · new + (1 - weight) · previous where ``previous`` was fitted too (else new's),
+    then fitted again with ``degree``. weight 1 (or no common step) returns ``new``.
+    """
+    if weight >= 1.0:
+        return new
+    steps = times[(times >= new.t_lo - 1e-9) & (times <= new.t_hi + 1e-9)]
+    both = (steps >= previous.t_lo - 1e-9) & (steps <= previous.t_hi + 1e-9)
+    if not np.any(both):
+        return new
+    values = new.evaluate(steps)
+    values[both] = weight * values[both] + (1.0 - weight) * previous.evaluate(steps[both])
+    return fit_correction_polynomials(steps, values, degree)
+
+
 def oblique_nominal_lines(
     nominal: list[np.ndarray], guide_x: float, heading_slope: float
 ) -> list[np.ndarray]:

@@ -218,6 +218,8 @@ def test_config_validate_names_the_field():
         PlannerConfig(transition_rate_m_s=1.0, max_correction_rate_m_s=0.5).validate()
     with pytest.raises(ValueError, match=r"planner\.fade_time_s"):
         PlannerConfig(fade_time_s=0.0).validate()
+    with pytest.raises(ValueError, match=r"planner\.horizon_fusion_weight"):
+        PlannerConfig(horizon_fusion_weight=0.0).validate()
 
 
 def test_rate_limit_chain():

@@ -20,11 +20,15 @@ workpiece:
   height_phase_deg: 225.0
 planner:
   evaluate_vertical: true
-# Eq. (5) of degree 4 (7 rows, one point to spare): two-line mode reads the tube's apparent
-# width 12x magnified as height (0.1 mm wider: 1.2 mm higher), and a cubic through 5 rows
-# misses the projected boundaries by ~0.1 px, an error that grows along the horizon (README).
+  # Average each image's corrections with the previous image's for the instants both saw
+  # (an extension of the paper, see PlannerConfig): the two-line height reads the image
+  # noise 12x and the feedforward amplifies the predicted horizon's noise.
+  horizon_fusion_weight: 0.5
+# Eq. (5) of degree 4 on 9 rows: two-line mode reads the tube's apparent width 12x as
+# height (0.1 mm wider: 1.2 mm higher), and a cubic through 5 rows misses the projected
+# boundaries by ~0.1 px, an error that grows along the horizon (README, Results).
 vision:
   poly_degree: 4
   poly_max_degree: 4
-  rows_per_line: 7
+  rows_per_line: 9
   min_points: 6
