@@ -363,6 +363,30 @@ def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPol
     )
 
 
+def fuse_corrections(
+    new: CorrectionPolynomials,
+    previous: CorrectionPolynomials,
+    times: np.ndarray,
+    weight: float,
+    degree: int,
+) -> CorrectionPolynomials:
+    """``new`` averaged with ``previous`` over the horizon steps both were fitted on.
+
+    At the steps of ``times`` inside new's fitted times, the corrections are
+    weight · new + (1 - weight) · previous where ``previous`` was fitted too (else new's),
+    then fitted again with ``degree``. weight 1 (or no common step) returns ``new``.
+    """
+    if weight >= 1.0:
+        return new
+    steps = times[(times >= new.t_lo - 1e-9) & (times <= new.t_hi + 1e-9)]
+    both = (steps >= previous.t_lo - 1e-9) & (steps <= previous.t_hi + 1e-9)
+    if not np.any(both):
+        return new
+    values = new.evaluate(steps)
+    values[both] = weight * values[both] + (1.0 - weight) * previous.evaluate(steps[both])
+    return fit_correction_polynomials(steps, values, degree)
+
+
 def oblique_nominal_lines(
     nominal: list[np.ndarray], guide_x: float, heading_slope: float
 ) -> list[np.ndarray]:
@@ -376,6 +400,52 @@ def oblique_nominal_lines(
     """
     k = float(np.sqrt(1.0 + heading_slope**2))
     return [np.array([guide_x + (p[0] - guide_x) * k, 0.0, p[2]]) for p in nominal]
+
+
+def silhouette_nominal_lines(
+    p_RG,
+    radius: float,
+    sides,
+    p_RC,
+    slope_x: float = 0.0,
+    slope_z: float = 0.0,
+    axis_offset=(0.0, 0.0),
+) -> list[np.ndarray]:
+    """Nominal line points of a tube's boundaries for the cut y_R = 0 at the line's slope.
+
+    An extension of the paper's rigid nominal points (§4, eq. 9 and 12), which hold for a
+    tube along y_R seen from the nominal camera. Here the tube's axis runs through the
+    nominal guide point ``p_RG`` along (slope_x, 1, slope_z) (dx_d/ds, dz_d/ds: lateral and
+    vertical slope against the reference path); each boundary is the silhouette generator
+    seen from the camera at ``p_RC`` (the camera pose of the solve, X_RC), the tangency
+    line of a plane through the camera (as systems.workpiece). The view is that of the
+    axis displaced by ``axis_offset`` (x_d, z_d: the estimated correction), the points are
+    those of the undisplaced tube: where its generators cross y_R = 0, so that eq. (11)
+    and (13) give the displacement. ``sides``: +1 for a boundary on the +x_R side of the
+    axis, -1 for the other. With zero slopes and offset and the nominal camera this is the
+    workpiece's nominal silhouette.
+    """
+    p_RG = np.array([float(p_RG[0]), 0.0, float(p_RG[-1])])
+    t = np.array([slope_x, 1.0, slope_z], dtype=float)
+    t /= np.linalg.norm(t)
+    w = np.asarray(p_RC, dtype=float) - (
+        p_RG + np.array([float(axis_offset[0]), 0.0, float(axis_offset[1])])
+    )
+    w -= (w @ t) * t
+    d = float(np.linalg.norm(w))
+    if not d > radius:
+        raise ValueError(f"the camera ({d:.4g} m from the axis) is inside the tube (r {radius})")
+    w_hat = w / d
+    n = np.cross(t, w_hat)
+    rho = radius / d
+    out = []
+    for side in sides:
+        sign = float(np.sign(side)) * (1.0 if n[0] >= 0.0 else -1.0)
+        p = p_RG + radius * (rho * w_hat + sign * np.sqrt(1.0 - rho**2) * n)
+        q = p - (p[1] / t[1]) * t
+        q[1] = 0.0
+        out.append(q)
+    return out
 
 
 def horizon_sample_indices(n_d: int, samples: int) -> np.ndarray:
