@@ -236,11 +236,36 @@ def robot_joints(plant: MultibodyPlant, instance: ModelInstanceIndex) -> RobotJo
     return RobotJoints(q_index.astype(int), v_index.astype(int), actuator_v, effort_limit, v_max)
 
 
+class ControllerInfo:
+    """What both implementations of the KRC loop tell about themselves (read-only).
+
+    Needs ``_config``, ``_period`` (interface period, s) and ``_joints`` (`RobotJoints`).
+    """
+
+    @property
+    def config(self) -> IndustrialControllerConfig:
+        return self._config
+
+    @property
+    def interface_period_s(self) -> float:
+        return self._period
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """Per joint (A1..A6), N·m."""
+        return self._joints.effort_limit.copy()
+
+    @property
+    def v_max(self) -> np.ndarray:
+        """Per joint (A1..A6), rad/s."""
+        return self._joints.v_max.copy()
+
+
 # ---------------------------------------------------------------------------------------
 # The LeafSystem.
 
 
-class IndustrialController(LeafSystem):
+class IndustrialController(ControllerInfo, LeafSystem):
     """The KRC position loop: in "q_c" (6), in "state" (12: q, v); out "torque" (6).
 
     ``plant`` is a finalized MultibodyPlant that contains the robot as ``instance`` (the
@@ -283,6 +308,7 @@ class IndustrialController(LeafSystem):
         self._dt = float(dt)
 
         joints = robot_joints(plant, instance)
+        self._joints = joints
         self._q_index, self._v_index = joints.q_index, joints.v_index
         self._actuator_v = joints.actuator_v
         self._effort_limit, self._v_max = joints.effort_limit, joints.v_max
@@ -323,24 +349,6 @@ class IndustrialController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._latch)
         if config.observer_bandwidth_rad_s > 0.0:
             self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._observe)
-
-    @property
-    def config(self) -> IndustrialControllerConfig:
-        return self._config
-
-    @property
-    def interface_period_s(self) -> float:
-        return self._period
-
-    @property
-    def effort_limit(self) -> np.ndarray:
-        """Per joint (A1..A6), N·m."""
-        return self._effort_limit.copy()
-
-    @property
-    def v_max(self) -> np.ndarray:
-        """Per joint (A1..A6), rad/s."""
-        return self._v_max.copy()
 
     def set_initial_state(self, context: Context, q0: np.ndarray) -> None:
         """Nothing to do: the initialization event latches the measured q (interface shared

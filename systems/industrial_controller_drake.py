@@ -49,6 +49,7 @@ from pydrake.systems.primitives import (
 )
 
 from systems.industrial_controller import (
+    ControllerInfo,
     IndustrialController,
     IndustrialControllerConfig,
     robot_joints,
@@ -190,7 +191,7 @@ def _linear(m: LinearMatrices, period: float) -> LinearSystem:
     return LinearSystem(m.A, m.B, m.C, m.D, period)
 
 
-class DrakeIndustrialController(Diagram):
+class DrakeIndustrialController(ControllerInfo, Diagram):
     """The KRC position loop from Drake primitives: in "q_c" (6), in "state" (12: q, v);
     out "torque" (6, actuation-port order).
 
@@ -385,24 +386,6 @@ class DrakeIndustrialController(Diagram):
         builder.ExportOutput(torque, "torque")
         builder.BuildInto(self)
         self._configure_default_state(self._q_nominal)
-
-    @property
-    def config(self) -> IndustrialControllerConfig:
-        return self._config
-
-    @property
-    def interface_period_s(self) -> float:
-        return self._period
-
-    @property
-    def effort_limit(self) -> np.ndarray:
-        """Per joint (A1..A6), N·m."""
-        return self._joints.effort_limit.copy()
-
-    @property
-    def v_max(self) -> np.ndarray:
-        """Per joint (A1..A6), rad/s."""
-        return self._joints.v_max.copy()
 
     @property
     def inertia_diag(self) -> np.ndarray:
