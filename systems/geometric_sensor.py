@@ -273,33 +273,14 @@ class _GuideSilhouettes:
         self._last: tuple[tuple, dict[str, np.ndarray]] | None = None
 
     def sides(self, p_WCam: np.ndarray, idx: np.ndarray | None) -> dict[str, np.ndarray]:
-        """{"left", "right"}: silhouette_points of the guide points idx (all if None), with
-        the same arithmetic."""
+        """{"left", "right"}: `silhouette_sides` of the guide points idx (all if None)."""
+        from systems.workpiece import silhouette_sides
+
         c = self.guide if idx is None else self.guide[idx]
         t = self.tangents if idx is None else self.tangents[idx]
         left = self.left if idx is None else self.left[idx]
-        w = np.asarray(p_WCam, dtype=float).reshape(1, 3) - c
-        w -= np.sum(w * t, axis=1, keepdims=True) * t
-        d = np.linalg.norm(w, axis=1, keepdims=True)
-        w_hat = w / d
-        # n = t x w_hat, as np.cross computes it.
-        n = np.empty_like(w_hat)
-        n[:, 0] = t[:, 1] * w_hat[:, 2] - t[:, 2] * w_hat[:, 1]
-        n[:, 1] = t[:, 2] * w_hat[:, 0] - t[:, 0] * w_hat[:, 2]
-        n[:, 2] = t[:, 0] * w_hat[:, 1] - t[:, 1] * w_hat[:, 0]
-        sign = np.sign(np.sum(n * left, axis=1, keepdims=True))
-        sign[sign == 0] = 1.0
-        radius = self.radius
-        ratio = radius / d
-        with np.errstate(invalid="ignore"):
-            across = np.sqrt(1.0 - ratio**2)
-        inside = ratio[:, 0] >= 1.0
-        out = {}
-        for side, sgn in (("left", sign), ("right", -sign)):
-            p = c + radius * (ratio * w_hat + sgn * across * n)
-            p[inside] = np.nan
-            out[side] = p
-        return out
+        lines = silhouette_sides(c, t, left, self.radius, p_WCam)
+        return dict(zip(("left", "right"), lines, strict=True))
 
     def near_view(self, X_WC: RigidTransform, model: CameraModel) -> dict[str, np.ndarray]:
         """`sides` of the guide points near the view, with a NaN row between their runs."""

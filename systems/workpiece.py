@@ -205,14 +205,20 @@ def deform_guide(
     return curve
 
 
-def silhouette_points(
-    centre_W: np.ndarray, tangent_W: np.ndarray, radius: float, p_WCam: np.ndarray, side: str
-) -> np.ndarray:
-    """Tube boundary seen from p_WCam: per axis point the tangency point of a plane through
-    the camera parallel to the local tangent (exact for a straight cylinder).
+def silhouette_sides(
+    centre_W: np.ndarray,
+    tangent_W: np.ndarray,
+    left_W: np.ndarray,
+    radius: float,
+    p_WCam: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Both tube boundaries seen from p_WCam, (left, right): per axis point the tangency
+    point of a plane through the camera parallel to the local tangent (exact for a straight
+    cylinder).
 
-    ``side`` "left" is the boundary on the side of up × tangent (left of the motion).
-    Points whose camera is inside the tube get NaN.
+    ``left_W`` is up × tangent per point (the side called "left", left of the motion), given
+    so that callers evaluating many views compute it once. Points whose camera is inside the
+    tube get NaN. The one implementation behind `silhouette_points` and the geometric sensor.
     """
     c = np.asarray(centre_W, dtype=float).reshape(-1, 3)
     t = np.asarray(tangent_W, dtype=float).reshape(-1, 3)
@@ -220,17 +226,35 @@ def silhouette_points(
     w -= np.sum(w * t, axis=1, keepdims=True) * t
     d = np.linalg.norm(w, axis=1, keepdims=True)
     w_hat = w / d
-    n = np.cross(t, w_hat)
-    left = np.cross(UP_W, t)
-    sign = np.sign(np.sum(n * left, axis=1, keepdims=True))
+    # n = t x w_hat, with np.cross's arithmetic (without its overhead on short arrays).
+    n = np.empty_like(w_hat)
+    n[:, 0] = t[:, 1] * w_hat[:, 2] - t[:, 2] * w_hat[:, 1]
+    n[:, 1] = t[:, 2] * w_hat[:, 0] - t[:, 0] * w_hat[:, 2]
+    n[:, 2] = t[:, 0] * w_hat[:, 1] - t[:, 1] * w_hat[:, 0]
+    sign = np.sign(np.sum(n * left_W, axis=1, keepdims=True))
     sign[sign == 0] = 1.0
-    if side == "right":
-        sign = -sign
     ratio = radius / d
     with np.errstate(invalid="ignore"):
-        p = c + radius * (ratio * w_hat + sign * np.sqrt(1.0 - ratio**2) * n)
-    p[(ratio[:, 0] >= 1.0)] = np.nan
-    return p
+        across = np.sqrt(1.0 - ratio**2)
+    inside = ratio[:, 0] >= 1.0
+    sides = []
+    for sgn in (sign, -sign):
+        p = c + radius * (ratio * w_hat + sgn * across * n)
+        p[inside] = np.nan
+        sides.append(p)
+    return sides[0], sides[1]
+
+
+def silhouette_points(
+    centre_W: np.ndarray, tangent_W: np.ndarray, radius: float, p_WCam: np.ndarray, side: str
+) -> np.ndarray:
+    """Tube boundary on one ``side`` ("left": the side of up × tangent, left of the motion;
+    "right") seen from p_WCam: `silhouette_sides`."""
+    if side not in ("left", "right"):
+        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    t = np.asarray(tangent_W, dtype=float).reshape(-1, 3)
+    left, right = silhouette_sides(centre_W, t, np.cross(UP_W, t), radius, p_WCam)
+    return left if side == "left" else right
 
 
 def intersect_with_reference_plane(curve_W: np.ndarray, X_WR: RigidTransform) -> np.ndarray | None:

@@ -18,7 +18,9 @@ from systems.workpiece import (
     floor_texture,
     intersect_with_reference_plane,
     silhouette_points,
+    silhouette_sides,
     swept_tube_obj,
+    tangents,
 )
 
 PATH = ReferencePath()
@@ -101,6 +103,59 @@ def test_silhouette_is_tangent_to_the_tube():
         np.testing.assert_allclose(np.sum(radius * ray, axis=1), 0.0, atol=1e-12)
         # Moving along +y, left (up × t) is -x in the world.
         assert np.all(np.sign(p[:, 0]) == sign)
+
+
+def _silhouette_before_refactor(c, t, radius, p_WCam, side):
+    """The arithmetic of silhouette_points before `silhouette_sides` (np.cross), kept as the
+    reference of the refactor."""
+    w = np.asarray(p_WCam, dtype=float).reshape(1, 3) - c
+    w -= np.sum(w * t, axis=1, keepdims=True) * t
+    d = np.linalg.norm(w, axis=1, keepdims=True)
+    w_hat = w / d
+    n = np.cross(t, w_hat)
+    sign = np.sign(np.sum(n * np.cross([0.0, 0.0, 1.0], t), axis=1, keepdims=True))
+    sign[sign == 0] = 1.0
+    if side == "right":
+        sign = -sign
+    ratio = radius / d
+    with np.errstate(invalid="ignore"):
+        p = c + radius * (ratio * w_hat + sign * np.sqrt(1.0 - ratio**2) * n)
+    p[(ratio[:, 0] >= 1.0)] = np.nan
+    return p
+
+
+def test_silhouette_sides_is_bitwise_the_former_silhouette_points():
+    """One implementation for the workpiece and the geometric sensor, with the same bits as
+    before; a camera inside the tube gives NaN, a bad side a clear error."""
+    from systems.geometric_sensor import line_sources_from_workpiece
+
+    tube = build_workpiece(
+        WorkpieceConfig(
+            lines=["left", "right"],
+            bend_amplitudes_m=[0.03],
+            bend_harmonics=[2.0],
+            bend_phases_deg=[30.0],
+            height_amplitude_m=0.03,
+        ),
+        PATH,
+        X_TC,
+    )
+    c, t = tube.guide_W, tangents(tube.guide_W)
+    left_W = np.cross([0.0, 0.0, 1.0], t)
+    sources = line_sources_from_workpiece(tube)
+    rng = np.random.default_rng(5)
+    cams = [c[len(c) // 2] + [0.0, 0.0, 0.01]]  # inside the tube over part of it
+    cams += list(c[rng.integers(0, len(c), 6)] + rng.normal(0.0, 0.2, (6, 3)) + [0, 0, 0.4])
+    for cam in cams:
+        sides = silhouette_sides(c, t, left_W, tube.radius, cam)
+        for side, got, source in zip(("left", "right"), sides, sources, strict=True):
+            before = _silhouette_before_refactor(c, t, tube.radius, cam, side)
+            np.testing.assert_array_equal(got, before)
+            np.testing.assert_array_equal(silhouette_points(c, t, tube.radius, cam, side), before)
+            np.testing.assert_array_equal(source(cam), before)
+    assert np.isnan(silhouette_sides(c, t, left_W, tube.radius, cams[0])[0]).any()
+    with pytest.raises(ValueError, match="side must be"):
+        silhouette_points(c, t, tube.radius, cams[1], "top")
 
 
 def test_nominal_lines_of_tube_and_cable():
