@@ -39,26 +39,52 @@ from systems.vision import (
 LineSource = Callable[[np.ndarray], np.ndarray | tuple[np.ndarray, np.ndarray]]
 
 
+# The rendered pipeline's own edge error (RgbdSensor at the camera's defaults: 1x sampling,
+# the 20-sided tube mesh, textured floor; lens warp; vision's edge search), against the true
+# projected line, measured on the three shipped scenarios along their closed-loop runs
+# (`measure_rendered_edge_error` in tests/test_geometric_sensor.py re-measures it). It is
+# there without image noise (sigma 0 and 2 differ by 0.03 px per point): aliasing of the
+# rasterised silhouette, white from point to point (lag-1 correlation over frames and
+# neighbouring rows |rho| < 0.2) and a mean offset common to all lines. (The cable's stripe
+# centre also has a fixed pattern over the search rows, +-0.06 px, not modelled: a random
+# pattern per seed would bend the lines where the rendered pattern does not.)
+RENDER_EDGE_NOISE_PX = 0.13
+RENDER_EDGE_BIAS_PX = -0.04
+
+
 @dataclass
 class GeometricSensorConfig:
-    """Noise and timing of the geometric sensor (the edge search itself is `VisionConfig`)."""
+    """Noise and timing of the geometric sensor (the edge search itself is `VisionConfig`).
 
-    # Standard deviation of the horizontal position of each line point, pixels. To match a
-    # camera's image noise use `edge_position_noise_px`.
+    A line point's column is the true crossing + bias_px + white noise of standard deviation
+    hypot(point_noise_px, render_noise_px).
+    """
+
+    # Standard deviation of the horizontal position of each line point due to the image
+    # noise, pixels. To match a camera's image noise use `edge_position_noise_px`.
     point_noise_px: float = 0.0
+    # Standard deviation of the rendering's own per-point edge error (white), pixels.
+    render_noise_px: float = 0.0
+    # Mean offset of all line points, pixels.
+    bias_px: float = 0.0
     # Standard deviation of the exposure stamp against the true instant, seconds.
     exposure_jitter_s: float = 0.0
     seed: int = 0
 
     def validate(self, prefix: str = "geometric_sensor") -> None:
-        if not 0.0 <= self.point_noise_px <= 20.0:
-            raise ValueError(
-                f"{prefix}.point_noise_px must be in [0, 20], got {self.point_noise_px}"
-            )
+        for name in ("point_noise_px", "render_noise_px"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 20.0:
+                raise ValueError(f"{prefix}.{name} must be in [0, 20], got {value}")
+        if not -2.0 <= self.bias_px <= 2.0:
+            raise ValueError(f"{prefix}.bias_px must be in [-2, 2], got {self.bias_px}")
         if not 0.0 <= self.exposure_jitter_s <= 0.01:
             raise ValueError(
                 f"{prefix}.exposure_jitter_s must be in [0, 0.01], got {self.exposure_jitter_s}"
             )
+
+    def total_point_noise_px(self) -> float:
+        return float(np.hypot(self.point_noise_px, self.render_noise_px))
 
 
 def edge_position_noise_px(
@@ -188,12 +214,14 @@ def sense_lines(
     point_noise_px: float = 0.0,
     rng: np.random.Generator | None = None,
     tool_mask: np.ndarray | None = None,
+    bias_px: float = 0.0,
 ) -> FrameResult:
     """The geometric counterpart of `vision.process_image` (pure).
 
     Per line and search row: the crossing of the projected true line nearest the window's
     centre, if it lies where the edge search could find it (inside the image and the window,
-    not beside the tool), plus noise; then the vision's own rectification and fit.
+    not beside the tool), plus `bias_px` and white noise of standard
+    deviation `point_noise_px`; then the vision's own rectification and fit.
     """
     from systems.vision import columns_at_rows
 
@@ -248,6 +276,7 @@ def sense_lines(
                 if np.any(near):
                     hits.append(EdgeHit(np.nan, reason="hidden by tool"))
                     continue
+            u += bias_px
             if point_noise_px > 0.0 and rng is not None:
                 u += float(rng.normal(0.0, point_noise_px))
             hits.append(EdgeHit(u, contrast=np.inf))
@@ -373,10 +402,10 @@ def line_sources_from_workpiece(workpiece) -> list[LineSource]:
 def default_sensor_config(
     camera, workpiece, vision: VisionConfig, seed: int = 0
 ) -> GeometricSensorConfig:
-    """Noise and jitter equivalent to the rendered camera of `camera` (CameraConfig).
-
-    The line's contrast is estimated from the workpiece's and the floor's grey (shading
-    makes the rendered contrast somewhat lower, so this errs on the small-noise side).
+    """Noise and jitter equivalent to the rendered camera of `camera` (CameraConfig) and the
+    vision: the image noise's share of the edge error (`edge_position_noise_px`; the line's
+    contrast from the workpiece's and the floor's grey, so it errs on the small side, shading
+    lowers the rendered contrast) and the rendering's own (`RENDER_EDGE_NOISE_PX`, ...).
     """
     from systems.vision import FLOOR_GREY
 
@@ -386,6 +415,8 @@ def default_sensor_config(
         point_noise_px=min(
             edge_position_noise_px(camera.noise_sigma, contrast, vision, kind), 20.0
         ),
+        render_noise_px=RENDER_EDGE_NOISE_PX,
+        bias_px=RENDER_EDGE_BIAS_PX,
         exposure_jitter_s=camera.exposure_jitter_s,
         seed=seed,
     )
@@ -475,6 +506,7 @@ class GeometricLineSensor(LeafSystem):
         self._desired = setup.desired_lines
         self._tool_mask = setup.tool_mask
         self._nq = num_positions
+        self._point_noise = sensor.total_point_noise_px()
         self._state_port = self.DeclareVectorInputPort("state", BasicVector(2 * num_positions))
         self._published = self.DeclareAbstractState(AbstractValue.Make(empty_measurement()))
         self._pending = self.DeclareAbstractState(AbstractValue.Make(empty_measurement()))
@@ -543,9 +575,10 @@ class GeometricLineSensor(LeafSystem):
             self._identified,
             self._vision,
             expected,
-            self._sensor.point_noise_px,
+            self._point_noise,
             rng,
             self._tool_mask,
+            self._sensor.bias_px,
         )
         measurement = LineMeasurement(
             exposure_time=stamp, X_WC=X_WC, q_a=q_stamp, lines=frame.lines, sequence=k

@@ -159,7 +159,7 @@ def test_system_latency_jitter_and_pose_at_stamp():
 class RenderedScene:
     """KR6 + textured floor + workpiece + the tilted camera, rendered at reference poses."""
 
-    def __init__(self, kind: str):
+    def __init__(self, kind: str, supersample: int = 2, mesh_sides: int = 48, noise: float = 0.0):
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
         from pydrake.systems.framework import DiagramBuilder
 
@@ -176,7 +176,9 @@ class RenderedScene:
         # 2x supersampling (pixel-area anti-aliasing) and a 48-sided tube mesh: with the
         # defaults (1x, 20 sides) the rendered tube edges carry up to 0.33 px of aliasing and a
         # 0.1 px bias of the polygonal silhouette (see the report of issue 3).
-        self.camera = CameraConfig(noise_sigma=0.0, exposure_jitter_s=0.0, supersample=2)
+        self.camera = CameraConfig(
+            noise_sigma=noise, exposure_jitter_s=0.0, supersample=supersample
+        )
         self.path = ReferencePath(ReferencePathConfig())
         # A small deviation from the nominal: the desired lines put the windows near the line.
         config = WorkpieceConfig(
@@ -186,7 +188,7 @@ class RenderedScene:
             bend_amplitudes_m=[0.004],
             bend_harmonics=[3.0],
             bend_phases_deg=[0.0],
-            mesh_sides=48,
+            mesh_sides=mesh_sides,
         )
         self.workpiece = build_workpiece(config, self.path, self.camera.X_TC())
         self.X_WB = RigidTransform()
@@ -424,3 +426,87 @@ def test_workpiece_sources_and_their_view_crop_give_the_true_silhouettes(kind):
         found_views += any(h.found for line in near.hits for h in line)
     assert found_views >= 0.8 * len(views)
     assert cropped > 0  # the crop did drop the guide out of view
+
+
+def measure_rendered_edge_error(scene: RenderedScene, n_poses: int, noise_sigma: float, seeds=3):
+    """Per-point horizontal errors (px) at `n_poses` reference poses: the rendered pipeline's
+    (vision on the rendered image with noise_sigma) and the geometric sensor's with its
+    default model (`default_sensor_config`, `seeds` seeds), both against the true projected
+    line (the geometric sensor without noise) in the same windows."""
+    from systems.geometric_sensor import _lines_in_view, default_sensor_config
+
+    vision = VisionSystem(
+        VisionConfig(), scene.model, scene.camera, scene.path, scene.workpiece, scene.X_WB
+    )
+    config = vision.config
+    sources = line_sources_from_workpiece(scene.workpiece)
+    models = [default_sensor_config(scene.camera, scene.workpiece, config, s) for s in range(seeds)]
+    rendered, geometric = [], []
+    for k, (_t, q) in enumerate(scene.poses(n_poses)):
+        X = vision._pose_fn(q)
+        lines_W = [_lines_in_view(src, X, scene.model) for src in sources]
+        expected = []
+        for line in lines_W:
+            uv = project_line(line[0] if isinstance(line, tuple) else line, X, scene.model)
+            expected.append(uv[np.isfinite(uv[:, 0])])
+        truth = sense_lines(lines_W, X, scene.model, scene.model, config, expected)
+        image = scene.image(q, noise_sigma, seed=k)
+        seen = process_image(image, scene.model, config, expected, vision.tool_mask)
+        noisy = [
+            sense_lines(
+                lines_W,
+                X,
+                scene.model,
+                scene.model,
+                config,
+                expected,
+                m.total_point_noise_px(),
+                np.random.default_rng([m.seed, k]),
+                bias_px=m.bias_px,
+            )
+            for m in models
+        ]
+        for i, line_hits in enumerate(truth.hits):
+            for j, hit in enumerate(line_hits):
+                if not hit.found:
+                    continue
+                if seen.hits[i][j].found:
+                    rendered.append(seen.hits[i][j].u - hit.u)
+                geometric.extend(f.hits[i][j].u - hit.u for f in noisy)
+    return np.asarray(rendered), np.asarray(geometric)
+
+
+@pytest.mark.parametrize("kind", ["tube", "cable"])
+def test_geometric_error_model_matches_the_rendered_edges(kind):
+    """At the camera's defaults (1x sampling, 20-sided mesh, noise sigma 2) the geometric
+    sensor's per-point error has the rendered pipeline's spread (+-30 %) and mean (0.05 px):
+    0.13 px, mostly the rendering's own (aliasing), not the image noise (~0.03 px)."""
+    scene = RenderedScene(kind, supersample=1, mesh_sides=20, noise=2.0)
+    rendered, geometric = measure_rendered_edge_error(scene, 16, 2.0)
+    print(
+        f"\n{kind}: rendered points std {np.std(rendered):.3f} mean {np.mean(rendered):+.3f} "
+        f"px (n {len(rendered)}); geometric std {np.std(geometric):.3f} mean "
+        f"{np.mean(geometric):+.3f} px"
+    )
+    assert len(rendered) > 0.8 * len(geometric) / 3
+    assert np.std(geometric) == pytest.approx(np.std(rendered), rel=0.3)
+    assert abs(np.mean(geometric) - np.mean(rendered)) < 0.05
+
+
+def test_closed_loop_geometric_and_rendered_errors_agree():
+    """tube_two_lines, predictive + feedforward, seed 0: the geometric sensor's path errors
+    are those of the rendered loop within a factor 2 (over seeds 0-4 the rendered vertical
+    mean itself spans 0.7 to 1.4 mm: one seed's ratio cannot be held tighter)."""
+    from diagrams.experiment import run
+    from diagrams.scenario import load_scenario
+
+    errors = {}
+    for sensor in ("geometric", "rendered"):
+        metrics = run(
+            load_scenario("tube_two_lines", {"sensor": sensor}), progress=False, plots=False
+        ).metrics
+        errors[sensor] = metrics["path_error_mm"]
+    print(f"\ntube_two_lines path errors (mm): {errors}")
+    for axis in ("horizontal", "vertical"):
+        ratio = errors["geometric"][axis]["mean"] / errors["rendered"][axis]["mean"]
+        assert 0.5 < ratio < 2.0, (axis, ratio)
