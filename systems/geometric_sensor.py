@@ -47,9 +47,16 @@ LineSource = Callable[[np.ndarray], np.ndarray | tuple[np.ndarray, np.ndarray]]
 # rasterised silhouette, white from point to point (lag-1 correlation over frames and
 # neighbouring rows |rho| < 0.2) and a mean offset common to all lines. (The cable's stripe
 # centre also has a fixed pattern over the search rows, +-0.06 px, not modelled: a random
-# pattern per seed would bend the lines where the rendered pattern does not.)
+# pattern per seed would bend the lines where the rendered pattern does not.) Rendering at
+# `camera.supersample` s and averaging down (a pixel's area) shrinks the aliasing about as
+# 1 / s (measured at s = 2 on tube_two_lines: 0.056-0.077 px), not the offset.
 RENDER_EDGE_NOISE_PX = 0.13
 RENDER_EDGE_BIAS_PX = -0.04
+
+
+def render_edge_noise_px(supersample: int) -> float:
+    """The rendered pipeline's own edge noise per point at ``supersample`` (see above)."""
+    return RENDER_EDGE_NOISE_PX / max(int(supersample), 1)
 
 
 @dataclass
@@ -405,7 +412,7 @@ def default_sensor_config(
     """Noise and jitter equivalent to the rendered camera of `camera` (CameraConfig) and the
     vision: the image noise's share of the edge error (`edge_position_noise_px`; the line's
     contrast from the workpiece's and the floor's grey, so it errs on the small side, shading
-    lowers the rendered contrast) and the rendering's own (`RENDER_EDGE_NOISE_PX`, ...).
+    lowers the rendered contrast) and the rendering's own (`render_edge_noise_px`, ...).
     """
     from systems.vision import FLOOR_GREY
 
@@ -415,7 +422,7 @@ def default_sensor_config(
         point_noise_px=min(
             edge_position_noise_px(camera.noise_sigma, contrast, vision, kind), 20.0
         ),
-        render_noise_px=RENDER_EDGE_NOISE_PX,
+        render_noise_px=render_edge_noise_px(camera.supersample),
         bias_px=RENDER_EDGE_BIAS_PX,
         exposure_jitter_s=camera.exposure_jitter_s,
         seed=seed,

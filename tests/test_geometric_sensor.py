@@ -476,17 +476,18 @@ def measure_rendered_edge_error(scene: RenderedScene, n_poses: int, noise_sigma:
     return np.asarray(rendered), np.asarray(geometric)
 
 
-@pytest.mark.parametrize("kind", ["tube", "cable"])
-def test_geometric_error_model_matches_the_rendered_edges(kind):
+@pytest.mark.parametrize("kind, supersample", [("tube", 1), ("cable", 1), ("tube", 2)])
+def test_geometric_error_model_matches_the_rendered_edges(kind, supersample):
     """At the camera's defaults (1x sampling, 20-sided mesh, noise sigma 2) the geometric
     sensor's per-point error has the rendered pipeline's spread (+-30 %) and mean (0.05 px):
-    0.13 px, mostly the rendering's own (aliasing), not the image noise (~0.03 px)."""
-    scene = RenderedScene(kind, supersample=1, mesh_sides=20, noise=2.0)
+    0.13 px, mostly the rendering's own (aliasing), not the image noise (~0.03 px); at 2x
+    sampling (tube_two_lines) about half of it."""
+    scene = RenderedScene(kind, supersample=supersample, mesh_sides=20, noise=2.0)
     rendered, geometric = measure_rendered_edge_error(scene, 16, 2.0)
     print(
-        f"\n{kind}: rendered points std {np.std(rendered):.3f} mean {np.mean(rendered):+.3f} "
-        f"px (n {len(rendered)}); geometric std {np.std(geometric):.3f} mean "
-        f"{np.mean(geometric):+.3f} px"
+        f"\n{kind} {supersample}x: rendered points std {np.std(rendered):.3f} "
+        f"mean {np.mean(rendered):+.3f} px (n {len(rendered)}); "
+        f"geometric std {np.std(geometric):.3f} mean {np.mean(geometric):+.3f} px"
     )
     assert len(rendered) > 0.8 * len(geometric) / 3
     assert np.std(geometric) == pytest.approx(np.std(rendered), rel=0.3)
@@ -495,8 +496,9 @@ def test_geometric_error_model_matches_the_rendered_edges(kind):
 
 def test_closed_loop_geometric_and_rendered_errors_agree():
     """tube_two_lines, predictive + feedforward, seed 0: the geometric sensor's path errors
-    are those of the rendered loop within a factor 2 (over seeds 0-4 the rendered vertical
-    mean itself spans 0.7 to 1.4 mm: one seed's ratio cannot be held tighter)."""
+    are those of the rendered loop (2x sampling) within a factor 2 (over seeds 0-4 the
+    rendered vertical mean itself spans 0.34 to 0.55 mm: one seed's ratio cannot be held
+    much tighter)."""
     from diagrams.experiment import run
     from diagrams.scenario import load_scenario
 
