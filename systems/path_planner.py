@@ -46,9 +46,14 @@ from systems.planner_math import (
     fuse_corrections,
     horizon_sample_indices,
     oblique_nominal_lines,
+    oblique_nominal_lines_batch,
+    relative_poses,
     silhouette_nominal_lines,
+    silhouette_nominal_lines_batch,
     solve_one_line,
+    solve_one_line_batch,
     solve_two_lines,
+    solve_two_lines_batch,
 )
 
 IkFunction = Callable[[RigidTransform, np.ndarray], np.ndarray]
@@ -409,46 +414,102 @@ class PathPlanner(_HorizonPlanner):
                 return solve_one_line(X_RC, line.polynomial, p_RN, self._options)
         return "no valid line"
 
+    def solve_steps(
+        self,
+        measurement: LineMeasurement,
+        M_RC: np.ndarray,
+        heading_slopes=None,
+        vertical_slopes=None,
+        axis_offsets=None,
+    ) -> list[np.ndarray | str]:
+        """`solve` of N horizon steps at once, with the camera poses M_RC (N, 4, 4) in their
+        reference frames; per step the correction (x_d, z_d) or why there is none
+        (including a correction beyond max_correction_m). Slopes and offsets (N,), (N, 2)
+        as in `solve` (None: the nominal lines as given)."""
+        lines = measurement.lines
+        n = len(M_RC)
+        if n == 0:
+            return []
+        nominal = np.array(self._nominal)
+        if self._silhouette is not None and axis_offsets is not None:
+            p_RG, radius, sides = self._silhouette
+            vertical = vertical_slopes if self._config.evaluate_vertical else np.zeros(n)
+            nominal = silhouette_nominal_lines_batch(
+                p_RG, radius, sides, M_RC[:, :3, 3], heading_slopes, vertical, axis_offsets
+            )
+        elif heading_slopes is not None and self._guide_x is not None:
+            nominal = oblique_nominal_lines_batch(nominal, self._guide_x, heading_slopes)
+        else:
+            nominal = np.broadcast_to(nominal, (n, *nominal.shape))
+        if self._config.evaluate_vertical:
+            if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
+                return ["two-line mode needs both lines valid"] * n
+            out = solve_two_lines_batch(
+                M_RC,
+                lines[0].polynomial,
+                lines[1].polynomial,
+                nominal[:, 0],
+                nominal[:, 1],
+                self._options,
+            )
+        else:
+            line = next(
+                (
+                    j
+                    for j, (line, _) in enumerate(zip(lines, self._nominal, strict=False))
+                    if line.valid and line.polynomial is not None
+                ),
+                None,
+            )
+            if line is None:
+                return ["no valid line"] * n
+            out = solve_one_line_batch(
+                M_RC, lines[line].polynomial, nominal[:, line], self._options
+            )
+        limit = self._config.max_correction_m
+        results: list[np.ndarray | str] = []
+        for i in range(n):
+            x_d, z_d = float(out.x_d[i]), float(out.z_d[i])
+            if not out.ok[i]:
+                results.append(out.reason(i))
+            elif max(abs(x_d), abs(z_d)) > limit:
+                results.append(f"correction ({x_d:.3f}, {z_d:.3f}) m beyond max_correction_m")
+            else:
+                results.append(np.array([x_d, z_d]))
+        return results
+
     def corrections_from(
         self, measurement: LineMeasurement, times: np.ndarray
     ) -> CorrectionPolynomials | str:
-        """The paper's horizon trick: solve a few steps, fit polynomials in time."""
-        cache: dict[int, np.ndarray | str] = {}
-        limit = self._config.max_correction_m
+        """The paper's horizon trick: solve a few steps, fit polynomials in time.
 
-        def solve_at(i: int):
-            if i not in cache:
-                r = self.solve(measurement, self._path.pose(times[i]))
-                if isinstance(r, str):
-                    cache[i] = r
-                elif not r.ok:
-                    cache[i] = r.reason
-                elif max(abs(r.x_d), abs(r.z_d)) > limit:
-                    cache[i] = f"correction ({r.x_d:.3f}, {r.z_d:.3f}) m beyond max_correction_m"
-                else:
-                    cache[i] = r.correction
-            return cache[i]
-
-        samples = horizon_sample_indices(self._n_d, self._config.horizon_samples)
-        ok = [i for i in samples if not isinstance(solve_at(i), str)]
+        The sampled steps are solved together, then the steps between the last (first)
+        good sample and the next failed one, of which the bisection that finds the end
+        of the visible part uses those it visits; the fit takes the visited steps only.
+        """
+        M_RC = relative_poses(self._path.pose_matrices(times), measurement.X_WC.GetAsMatrix4())
+        samples = [int(i) for i in horizon_sample_indices(self._n_d, self._config.horizon_samples)]
+        cache: dict[int, np.ndarray | str] = dict(
+            zip(samples, self.solve_steps(measurement, M_RC[samples]), strict=True)
+        )
+        ok = [i for i in samples if not isinstance(cache[i], str)]
         if not ok:
-            return str(solve_at(samples[0]))
-
-        def bisect(good: int, fail: int) -> None:
+            return str(cache[samples[0]])
+        # The visible part of the horizon ends between an ok sample and a failed one.
+        after = [i for i in samples if i > ok[-1]]
+        before = [i for i in samples if i < ok[0]]
+        gaps = [(ok[-1], after[0])] if after else []
+        gaps += [(ok[0], before[-1])] if before else []
+        between = [i for good, fail in gaps for i in range(min(good, fail) + 1, max(good, fail))]
+        solved = dict(zip(between, self.solve_steps(measurement, M_RC[between]), strict=True))
+        for good, fail in gaps:
             while abs(fail - good) > 1:
                 mid = (good + fail) // 2
-                if isinstance(solve_at(mid), str):
+                cache[mid] = solved[mid]
+                if isinstance(cache[mid], str):
                     fail = mid
                 else:
                     good = mid
-
-        # The visible part of the horizon ends between an ok sample and a failed one.
-        after = [i for i in samples if i > ok[-1]]
-        if after:
-            bisect(ok[-1], after[0])
-        before = [i for i in samples if i < ok[0]]
-        if before:
-            bisect(ok[0], before[-1])
         good_steps = sorted(i for i, v in cache.items() if not isinstance(v, str))
         degree = self._config.correction_poly_degree
         fit = fit_correction_polynomials(
@@ -458,25 +519,21 @@ class PathPlanner(_HorizonPlanner):
             return fit
         # Second pass: the line's slope (and place) from the first fit, then the oblique
         # cut's lines.
-        speeds = np.array([self._path.speed(times[i]) for i in good_steps])
+        speeds = self._path.speed(times[good_steps])
         slopes = fit.rates(times[good_steps]) / np.maximum(speeds, 1e-9)[:, None]
         slopes[speeds < 0.05] = 0.0
         offsets = fit.evaluate(times[good_steps]) if self._silhouette is not None else None
-        refined_steps, refined = [], []
-        for n, (i, slope) in enumerate(zip(good_steps, slopes, strict=True)):
-            r = self.solve(
-                measurement,
-                self._path.pose(times[i]),
-                float(slope[0]),
-                float(slope[1]),
-                None if offsets is None else offsets[n],
-            )
-            if not isinstance(r, str) and r.ok and max(abs(r.x_d), abs(r.z_d)) <= limit:
-                refined_steps.append(i)
-                refined.append(r.correction)
+        refined = self.solve_steps(
+            measurement, M_RC[good_steps], slopes[:, 0], slopes[:, 1], offsets
+        )
+        refined_steps = [
+            i for i, r in zip(good_steps, refined, strict=True) if not isinstance(r, str)
+        ]
         if not refined_steps:
             return fit
-        return fit_correction_polynomials(times[refined_steps], np.array(refined), degree)
+        return fit_correction_polynomials(
+            times[refined_steps], np.array([r for r in refined if not isinstance(r, str)]), degree
+        )
 
     def corrections_every_step(self, measurement: LineMeasurement, times: np.ndarray):
         """Solve every horizon step (for comparison with the polynomial representation)."""

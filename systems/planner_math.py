@@ -92,6 +92,17 @@ def _point3(p) -> np.ndarray:
     return p
 
 
+def relative_poses(M_WR: np.ndarray, M_WC: np.ndarray) -> np.ndarray:
+    """X_RC = X_WR⁻¹ · X_WC of N reference poses (N, 4, 4) and one camera pose (4, 4)."""
+    M_WR = np.asarray(M_WR, dtype=float).reshape(-1, 4, 4)
+    R_RW = np.swapaxes(M_WR[:, :3, :3], 1, 2)
+    out = np.zeros((len(M_WR), 4, 4))
+    out[:, :3, :3] = R_RW @ M_WC[:3, :3]
+    out[:, :3, 3] = np.einsum("nij,nj->ni", R_RW, M_WC[:3, 3] - M_WR[:, :3, 3])
+    out[:, 3, 3] = 1.0
+    return out
+
+
 def nominal_start(T: np.ndarray, p_RN: np.ndarray) -> tuple[float, float, float]:
     """The nominal point projected into the camera: (xi, eta, z), eq. (6)."""
     p_CN = T[:3, :3].T @ (p_RN - T[:3, 3])
@@ -235,6 +246,352 @@ def solve_one_line(
             True, result.x_d, 0.0, result.xi, result.eta, result.z, it, norm, SolveFailure.NONE
         )
     return result
+
+
+@dataclass(frozen=True)
+class BatchCorrections:
+    """The results of N solves of one kind at once (`solve_two_lines_batch`,
+    `solve_one_line_batch`), as arrays: row i is what the scalar solve of problem i gives
+    (`result(i)`). ``xi``, ``eta``, ``z`` are (N, lines)."""
+
+    ok: np.ndarray
+    x_d: np.ndarray
+    z_d: np.ndarray
+    xi: np.ndarray
+    eta: np.ndarray
+    z: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+    failures: tuple[SolveFailure, ...]
+    details: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.ok)
+
+    def reason(self, i: int) -> str:
+        failure, detail = self.failures[i], self.details[i]
+        return failure.value if not detail else f"{failure.value}: {detail}"
+
+    def result(self, i: int) -> CorrectionResult:
+        return CorrectionResult(
+            bool(self.ok[i]),
+            float(self.x_d[i]),
+            float(self.z_d[i]),
+            self.xi[i],
+            self.eta[i],
+            self.z[i],
+            int(self.iterations[i]),
+            float(self.residual[i]),
+            self.failures[i],
+            self.details[i],
+        )
+
+
+def _matrices(T_RC) -> np.ndarray:
+    T = np.asarray(T_RC, dtype=float)
+    if T.ndim == 2:
+        T = T[None]
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ValueError(f"T_RC must be (N, 4, 4) camera poses, got shape {T.shape}")
+    return T
+
+
+def _points3(p, n: int) -> np.ndarray:
+    """Nominal points for n problems: one point (x, z) / (x, y, z) or one per problem."""
+    p = np.asarray(p, dtype=float)
+    if p.ndim == 1:
+        p = np.tile(_point3(p), (n, 1))
+    if p.shape == (n, 2):
+        p = np.column_stack([p[:, 0], np.zeros(n), p[:, 1]])
+    if p.shape != (n, 3):
+        raise ValueError(
+            f"nominal points need shape (3,), (2,), ({n}, 3) or ({n}, 2), got {p.shape}"
+        )
+    return p
+
+
+def _nominal_start_batch(R: np.ndarray, t: np.ndarray, p_RN: np.ndarray):
+    """`nominal_start` of N problems: (xi, eta, z) arrays, eq. (6)."""
+    p_CN = np.einsum("nji,nj->ni", R, p_RN - t)
+    z = p_CN[:, 2]
+    safe = np.where(np.abs(z) < 1e-12, 1e-12, z)
+    return p_CN[:, 0] / safe, p_CN[:, 1] / safe, z
+
+
+def _horner_columns(polys) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients of the lines' polynomials and of their derivatives as columns (one per
+    line, leading zeros to a common degree): `_horner_eval` of both at once is each
+    line's ``xi`` and ``dxi_deta`` (np.polyval's order of operations)."""
+    pairs = [p._scalar_coefficients for p in polys]
+
+    def columns(cs):
+        m = max(len(c) for c in cs)
+        return np.array([(0.0,) * (m - len(c)) + c for c in cs]).T
+
+    return columns([c for c, _ in pairs]), columns([d if d else (0.0,) for _, d in pairs])
+
+
+def _horner_eval(columns: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x (N, lines) -> each column's polynomial at its line's x, as np.polyval computes it."""
+    y = np.zeros_like(x)
+    for c in columns:
+        y = y * x + c
+    return y
+
+
+def _singular(J: np.ndarray, max_condition: float) -> np.ndarray | None:
+    """Which of the Jacobians J (k, m, m) `_newton` takes as singular (condition number,
+    2-norm, not below max_condition), or None if none is.
+
+    cond_2(J) <= |J|_F |J⁻¹|_F, so where that bound is well below max_condition (a
+    thousandth: the SVD's own error is far smaller there) J passes without the SVD;
+    the others get `_condition_number`'s SVD."""
+    try:
+        J_inv = np.linalg.inv(J)
+    except np.linalg.LinAlgError:
+        J_inv = None
+    if J_inv is not None:
+        bound_sq = np.einsum("kij,kij->k", J, J) * np.einsum("kij,kij->k", J_inv, J_inv)
+        if np.all(bound_sq < (1e-3 * max_condition) ** 2):
+            return None
+    s = np.linalg.svd(J, compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = s[:, 0] / s[:, -1]
+    singular = ~((s[:, -1] > 0.0) & (cond < max_condition))
+    return singular if singular.any() else None
+
+
+def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
+    """`_newton` of N problems at once, each stopping by `_newton`'s own rules.
+
+    ``residual_and_jacobian(U, rows)`` gives the residuals (k, m) and Jacobians (k, m, m)
+    of the problems ``rows`` at their iterates U (k, m). Returns (U, iterations, residual
+    norms, failures, details), per problem what `_newton` returns for it.
+    """
+    U = np.array(U0, dtype=float)
+    n = len(U)
+    iterations = np.zeros(n, dtype=int)
+    norms = np.zeros(n)
+    failures = [SolveFailure.NONE] * n
+    details = [""] * n
+    rows = np.arange(n)
+    r, J = residual_and_jacobian(U, rows)
+    count = 0  # the iterations of every problem still going
+    while True:
+        norm = np.abs(r).max(axis=1)
+        norms[rows] = norm
+        going = norm > opts.tolerance
+        if count >= opts.max_iterations:
+            for i in np.flatnonzero(going):
+                failures[rows[i]] = SolveFailure.NO_CONVERGENCE
+                details[rows[i]] = f"after {count}"
+            break
+        if not (np.isfinite(J).all() and np.isfinite(r).all()):
+            finite = np.isfinite(J).all(axis=(1, 2)) & np.isfinite(r).all(axis=1)
+            for i in np.flatnonzero(going & ~finite):
+                failures[rows[i]] = SolveFailure.NOT_FINITE
+            going &= finite
+        if not going.all():
+            keep = np.flatnonzero(going)
+            rows, r, J = rows[keep], r[keep], J[keep]
+        if len(rows) == 0:
+            break
+        singular = _singular(J, opts.max_condition)
+        if singular is not None:
+            for i in np.flatnonzero(singular):
+                c = _condition_number(J[i])
+                failures[rows[i]] = SolveFailure.SINGULAR
+                details[rows[i]] = f"condition {c:.3g}"
+            keep = np.flatnonzero(~singular)
+            rows, r, J = rows[keep], r[keep], J[keep]
+            if len(rows) == 0:
+                break
+        U[rows] = U[rows] - np.linalg.solve(J, r[..., None])[..., 0]
+        count += 1
+        iterations[rows] = count
+        r, J = residual_and_jacobian(U[rows], rows)
+    return U, iterations, norms, failures, details
+
+
+def _finish_batch(T, polys, xi, eta, z, p_RN0, newton, opts) -> BatchCorrections:
+    """`_finish` of N problems: the validity checks, then x_d (10) and z_d (12) on line 0."""
+    _, iterations, norms, failures, details = newton
+    lo = np.array([p.eta_min - opts.eta_margin for p in polys])
+    hi = np.array([p.eta_max + opts.eta_margin for p in polys])
+    with np.errstate(invalid="ignore"):
+        good = (
+            np.isfinite(xi).all(axis=1)
+            & np.isfinite(eta).all(axis=1)
+            & np.isfinite(z).all(axis=1)
+            & (z >= opts.min_depth_m).all(axis=1)
+            & ((lo <= eta) & (eta <= hi)).all(axis=1)
+        )
+    # The rows that fail a check: which check, in `_finish`'s order.
+    for i in np.flatnonzero(~good):
+        if failures[i] is not SolveFailure.NONE:
+            continue
+        if not (np.isfinite(xi[i]).all() and np.isfinite(eta[i]).all() and np.isfinite(z[i]).all()):
+            failures[i], details[i] = SolveFailure.NOT_FINITE, ""
+        elif np.any(z[i] < opts.min_depth_m):
+            failures[i], details[i] = SolveFailure.BEHIND_CAMERA, f"depth {np.min(z[i]):.4g} m"
+        else:
+            for j, poly in enumerate(polys):
+                e = float(eta[i, j])
+                if not poly.covers(e, opts.eta_margin):
+                    failures[i] = SolveFailure.OUT_OF_RANGE
+                    details[i] = (
+                        f"line {j}: eta {e:.4f} not in [{poly.eta_min:.4f}, {poly.eta_max:.4f}]"
+                    )
+                    break
+    ok = good & np.array([f is SolveFailure.NONE for f in failures], dtype=bool)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    with np.errstate(invalid="ignore"):
+        d0 = R[:, 0, 0] * xi[:, 0] + R[:, 0, 1] * eta[:, 0] + R[:, 0, 2]
+        d2 = R[:, 2, 0] * xi[:, 0] + R[:, 2, 1] * eta[:, 0] + R[:, 2, 2]
+        x_d = np.where(ok, d0 * z[:, 0] + t[:, 0] - p_RN0[:, 0], np.nan)
+        z_d = np.where(ok, d2 * z[:, 0] + t[:, 2] - p_RN0[:, 2], np.nan)
+    return BatchCorrections(
+        ok, x_d, z_d, xi, eta, z, iterations, norms, tuple(failures), tuple(details)
+    )
+
+
+# Eq. (8), (11), (13) of two lines: the entries of J[2:6, 0:4] (over xi0, xi1, eta0, eta1)
+# are R entries (sign, row, column) times z0 or z1 (by the column), those of J[2:6, 4:6]
+# (over z0, z1) components of the viewing rays d0, d1 (sign, line, component).
+_TWO_LINE_R = (
+    ((1, 1, 0), (0, 0, 0), (1, 1, 1), (0, 0, 0)),
+    ((0, 0, 0), (1, 1, 0), (0, 0, 0), (1, 1, 1)),
+    ((1, 0, 0), (-1, 0, 0), (1, 0, 1), (-1, 0, 1)),
+    ((1, 2, 0), (-1, 2, 0), (1, 2, 1), (-1, 2, 1)),
+)
+_TWO_LINE_D = ((2, 4, 0, 1), (3, 5, 1, 1), (4, 4, 0, 0), (4, 5, 1, 0), (5, 4, 0, 2), (5, 5, 1, 2))
+_TWO_LINE_D_SIGN = np.array([1.0, 1.0, 1.0, -1.0, 1.0, -1.0])
+_J_R_SIGN, _J_R_ROW, _J_R_COL = np.moveaxis(np.array(_TWO_LINE_R, dtype=float), 2, 0)
+_J_R_ROW, _J_R_COL = _J_R_ROW.astype(int), _J_R_COL.astype(int)
+_D_ROWS, _D_COLS, _D_LINE, _D_COMP = (np.array(c) for c in zip(*_TWO_LINE_D, strict=True))
+_DXI_ROWS, _DXI_COLS = np.array([0, 1]), np.array([2, 3])  # -df/deta in (5)
+_Z_OF_COLUMN = np.array([0, 1, 0, 1])  # J[2:6, 0:4]: xi0, xi1, eta0, eta1
+_XZ = np.array([0, 2])
+
+
+class _RowConstants:
+    """Per-problem constants of a batched Newton solve, taken at the rows still going
+    (gathered once each time the set of rows changes)."""
+
+    def __init__(self, *arrays: np.ndarray):
+        self._all = arrays
+        self._rows: np.ndarray | None = None
+        self._taken = arrays
+
+    def of(self, rows: np.ndarray) -> tuple[np.ndarray, ...]:
+        if len(rows) == len(self._all[0]):
+            return self._all
+        if rows is not self._rows:
+            self._rows, self._taken = rows, tuple(a[rows] for a in self._all)
+        return self._taken
+
+
+def solve_two_lines_batch(
+    T_RC,
+    poly0: LinePolynomial,
+    poly1: LinePolynomial,
+    p_RN0,
+    p_RN1,
+    options: SolverOptions | None = None,
+) -> BatchCorrections:
+    """`solve_two_lines` for N camera poses T_RC (N, 4, 4) at once (the horizon steps of
+    one measurement), with one nominal point pair or one per pose; eq. (5), (8), (11),
+    (13) by Newton's method, then (10) and (12). Row i equals the scalar solve of pose i
+    up to rounding."""
+    opts = options or SolverOptions()
+    T = _matrices(T_RC)
+    n = len(T)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    n0, n1 = _points3(p_RN0, n), _points3(p_RN1, n)
+    xi0, eta0, z0 = _nominal_start_batch(R, t, n0)
+    xi1, eta1, z1 = _nominal_start_batch(R, t, n1)
+    U0 = np.column_stack([xi0, xi1, eta0, eta1, z0, z1])
+    f, df = _horner_columns((poly0, poly1))
+    # Per problem: the columns of R as rows (for the rays), -(n0 - n1) in x and z for (11)
+    # and (13), t_y for (8), and the constant part of J.
+    R0, R1, R2 = R[:, None, :, 0], R[:, None, :, 1], R[:, None, :, 2]
+    t_y = t[:, 1:2]
+    nominal_xz = np.stack([n0[:, _XZ], n1[:, _XZ]], axis=1)
+    J_R = R[:, _J_R_ROW, _J_R_COL] * _J_R_SIGN
+    J0 = np.zeros((n, 6, 6))
+    J0[:, 0, 0] = J0[:, 1, 1] = 1.0
+    constants = _RowConstants(R0, R1, R2, t_y, nominal_xz, J_R, J0)
+
+    def rj(U, rows):
+        R0, R1, R2, t_y, nominal_xz, J_R, J0 = constants.of(rows)
+        xi, eta, z = U[:, 0:2], U[:, 2:4], U[:, 4:6]
+        # Viewing rays d_l = R (xi_l, eta_l, 1), (n, line, component), and points d_l z_l.
+        d = xi[:, :, None] * R0 + eta[:, :, None] * R1 + R2
+        p = d * z[:, :, None]
+        e = p[:, :, _XZ] - nominal_xz
+        r = np.empty((len(rows), 6))
+        r[:, 0:2] = xi - _horner_eval(f, eta)  # (5)
+        r[:, 2:4] = p[:, :, 1] + t_y  # (8)
+        r[:, 4:6] = e[:, 0] - e[:, 1]  # (11), (13)
+        J = J0.copy()
+        J[:, _DXI_ROWS, _DXI_COLS] = -_horner_eval(df, eta)
+        J[:, 2:6, 0:4] = J_R * z[:, None, _Z_OF_COLUMN]
+        J[:, _D_ROWS, _D_COLS] = d[:, _D_LINE, _D_COMP] * _TWO_LINE_D_SIGN
+        return r, J
+
+    newton = _newton_batch(rj, U0, opts)
+    U = newton[0]
+    return _finish_batch(T, (poly0, poly1), U[:, 0:2], U[:, 2:4], U[:, 4:6], n0, newton, opts)
+
+
+def solve_one_line_batch(
+    T_RC, poly: LinePolynomial, p_RN, options: SolverOptions | None = None
+) -> BatchCorrections:
+    """`solve_one_line` for N camera poses T_RC (N, 4, 4) at once, with one nominal point
+    or one per pose: eq. (5), (8) and (12) with z_d = 0, x_d from (10)."""
+    opts = options or SolverOptions()
+    T = _matrices(T_RC)
+    n = len(T)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    p_RN = _points3(p_RN, n)
+    f, df = _horner_columns((poly,))
+    R0, R1, R2 = R[:, :, 0], R[:, :, 1], R[:, :, 2]
+    J_R = R[:, 1:3, 0:2]
+    J0 = np.zeros((n, 3, 3))
+    J0[:, 0, 0] = 1.0
+    constants = _RowConstants(R0, R1, R2, t[:, 1], t[:, 2], p_RN[:, 2], J_R, J0)
+
+    def rj(U, rows):
+        R0, R1, R2, t_y, t_z, z_n, J_R, J0 = constants.of(rows)
+        xi, eta, z = U[:, 0:1], U[:, 1:2], U[:, 2:3]
+        d = xi * R0 + eta * R1 + R2
+        r = np.empty((len(rows), 3))
+        r[:, 0:1] = xi - _horner_eval(f, eta)  # (5)
+        r[:, 1] = d[:, 1] * z[:, 0] + t_y  # (8)
+        r[:, 2] = d[:, 2] * z[:, 0] + t_z - z_n  # (12), z_d = 0
+        J = J0.copy()
+        J[:, 0, 1] = -_horner_eval(df, eta)[:, 0]
+        J[:, 1:3, 0:2] = J_R * z[:, :, None]
+        J[:, 1:3, 2] = d[:, 1:3]
+        return r, J
+
+    newton = _newton_batch(rj, np.column_stack(_nominal_start_batch(R, t, p_RN)), opts)
+    U = newton[0]
+    out = _finish_batch(T, (poly,), U[:, 0:1], U[:, 1:2], U[:, 2:3], p_RN, newton, opts)
+    # (12) holds with z_d = 0 by construction; report it exactly.
+    z_d = np.where(out.ok, 0.0, out.z_d)
+    return BatchCorrections(
+        out.ok,
+        out.x_d,
+        z_d,
+        out.xi,
+        out.eta,
+        out.z,
+        out.iterations,
+        out.residual,
+        out.failures,
+        out.details,
+    )
 
 
 @dataclass(frozen=True)
@@ -445,6 +802,57 @@ def silhouette_nominal_lines(
         q = p - (p[1] / t[1]) * t
         q[1] = 0.0
         out.append(q)
+    return out
+
+
+def oblique_nominal_lines_batch(nominal, guide_x: float, heading_slopes) -> np.ndarray:
+    """`oblique_nominal_lines` at N slopes: (N, lines, 3); a zero slope keeps the lines as
+    given (the rigid points, as the planner takes them)."""
+    p = np.asarray(nominal, dtype=float).reshape(-1, 3)
+    slopes = np.asarray(heading_slopes, dtype=float).reshape(-1)
+    k = np.sqrt(1.0 + slopes**2)[:, None]
+    out = np.tile(p, (len(slopes), 1, 1))
+    out[:, :, 0] = np.where(
+        slopes[:, None] != 0.0, guide_x + (p[None, :, 0] - guide_x) * k, p[:, 0]
+    )
+    return out
+
+
+def silhouette_nominal_lines_batch(
+    p_RG, radius: float, sides, p_RC, slope_x, slope_z, axis_offset
+) -> np.ndarray:
+    """`silhouette_nominal_lines` for N solves at once: camera positions p_RC (N, 3),
+    slopes (N,), axis offsets (N, 2) -> nominal points (N, sides, 3)."""
+    p_RC = np.asarray(p_RC, dtype=float).reshape(-1, 3)
+    n = len(p_RC)
+    g = np.array([float(p_RG[0]), 0.0, float(p_RG[-1])])
+    t = np.column_stack(
+        [
+            np.broadcast_to(np.asarray(slope_x, dtype=float), n),
+            np.ones(n),
+            np.broadcast_to(np.asarray(slope_z, dtype=float), n),
+        ]
+    )
+    t /= np.sqrt(np.einsum("ni,ni->n", t, t))[:, None]
+    offset = np.asarray(axis_offset, dtype=float).reshape(-1, 2)
+    w = p_RC - (g + np.column_stack([offset[:, 0], np.zeros(len(offset)), offset[:, 1]]))
+    w -= np.einsum("ni,ni->n", w, t)[:, None] * t
+    d = np.sqrt(np.einsum("ni,ni->n", w, w))
+    if not np.all(d > radius):
+        i = int(np.argmin(np.where(d > radius, np.inf, d)))
+        raise ValueError(f"the camera ({d[i]:.4g} m from the axis) is inside the tube (r {radius})")
+    w_hat = w / d[:, None]
+    nrm = np.cross(t, w_hat)
+    rho = radius / d
+    across = np.sqrt(1.0 - rho**2)
+    flip = np.where(nrm[:, 0] >= 0.0, 1.0, -1.0)
+    out = np.empty((n, len(sides), 3))
+    for j, side in enumerate(sides):
+        sign = float(np.sign(side)) * flip
+        p = g + radius * (rho[:, None] * w_hat + (sign * across)[:, None] * nrm)
+        q = p - (p[:, 1] / t[:, 1])[:, None] * t
+        q[:, 1] = 0.0
+        out[:, j] = q
     return out
 
 
