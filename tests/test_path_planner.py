@@ -33,6 +33,7 @@ from systems.path_planner import (
     PlannerConfig,
     rate_limit_chain,
 )
+from systems.planner_math import relative_poses
 from systems.rates import RatesConfig
 from systems.reference_path import ReferencePath, ReferencePathConfig, default_seed
 
@@ -251,6 +252,13 @@ def test_horizon_polynomials_match_solving_every_step(two_lines):
         poly = planner.corrections_from(m, times)
         every = planner.corrections_every_step(m, times)
         ok = np.all(np.isfinite(every), axis=1)
+        # All steps solved at once (the batched solves) give the scalar solves.
+        M_RC = relative_poses(PATH.pose_matrices(times), m.X_WC.GetAsMatrix4())
+        batch = planner.solve_steps(m, M_RC)
+        assert [isinstance(b, str) for b in batch] == list(~ok)
+        np.testing.assert_allclose(
+            np.array([b for b in batch if not isinstance(b, str)]), every[ok], rtol=0, atol=1e-12
+        )
         visible.append(int(np.count_nonzero(ok)))
         # Exact corrections where solvable, and the polynomial's readout within 0.05 mm.
         truth = np.column_stack(bend(PATH.angle(times), two_lines))
@@ -496,6 +504,13 @@ def test_horizon_polynomials_with_vision_fitted_lines(kind, line, amplitude):
         poly = planner.corrections_from(m, times)
         every = planner.corrections_every_step(m, times)
         ok = np.all(np.isfinite(every), axis=1)
+        # All steps solved at once (the batched solves) give the scalar solves.
+        M_RC = relative_poses(PATH.pose_matrices(times), m.X_WC.GetAsMatrix4())
+        batch = planner.solve_steps(m, M_RC)
+        assert [isinstance(b, str) for b in batch] == list(~ok)
+        np.testing.assert_allclose(
+            np.array([b for b in batch if not isinstance(b, str)]), every[ok], rtol=0, atol=1e-12
+        )
         visible.append(int(np.count_nonzero(ok)))
         worst = max(worst, float(np.max(np.abs(poly.evaluate(times[ok]) - every[ok]))))
     print(
@@ -565,6 +580,7 @@ def test_silhouette_cut_on_a_raised_tube_with_the_geometric_sensor():
 
     planners = {True: planner(True), False: planner(False)}
     errors = {True: [], False: []}
+    rng = np.random.default_rng(3)
     t0, t1 = path.constant_speed_interval()
     q, previous = kinematics.solve_ik(X_WB.inverse() @ path.pose(t0), Q0), None
     for t in np.arange(t0 + 0.2, t1 - 0.4, 0.03):
@@ -584,6 +600,17 @@ def test_silhouette_cut_on_a_raised_tube_with_the_geometric_sensor():
         )
         for cut, p in planners.items():
             errors[cut].append(p.corrections_from(m, times).evaluate(seen) - truth)
+        if len(errors[True]) % 10 == 1:
+            # The batched solves with the silhouette (and oblique) lines of each step's
+            # slope and offset give the scalar solves.
+            M_RC = relative_poses(path.pose_matrices(seen), m.X_WC.GetAsMatrix4())
+            slopes, offsets = rng.uniform(-0.2, 0.2, (len(seen), 2)), truth
+            for p in planners.values():
+                batch = p.solve_steps(m, M_RC, slopes[:, 0], slopes[:, 1], offsets)
+                for i, ti in enumerate(seen):
+                    r = p.solve(m, path.pose(ti), *slopes[i], offsets[i])
+                    assert not isinstance(batch[i], str) and r.ok
+                    np.testing.assert_allclose(batch[i], r.correction, rtol=0, atol=1e-12)
     e = {cut: np.abs(np.array(v)) for cut, v in errors.items()}
     mean = {cut: v.mean(axis=0) for cut, v in e.items()}  # per step: (x, z)
     print(

@@ -426,3 +426,121 @@ def test_fuse_corrections_damps_the_noise_of_single_images():
     print(f"noise std: single {single.std() * 1e3:.3f} mm, fused {fused_errors.std() * 1e3:.3f}")
     assert ratio < 0.75
     assert np.abs(fused_errors.mean(axis=(0, 1))).max() < 0.05e-3
+
+
+def _same_result(batch, i, scalar, tol=1e-12):
+    """Row i of a batched solve is the scalar solve (up to rounding)."""
+    res = batch.result(i)
+    assert res.ok == scalar.ok and res.failure is scalar.failure, (res.reason, scalar.reason)
+    assert res.iterations == scalar.iterations
+    assert res.reason.split(":")[0] == scalar.reason.split(":")[0]
+    if scalar.ok:
+        assert abs(res.x_d - scalar.x_d) < tol and abs(res.z_d - scalar.z_d) < tol
+        assert res.z_d == scalar.z_d or scalar.z_d != 0.0
+    np.testing.assert_allclose(res.eta, scalar.eta, atol=1e-9, equal_nan=True)
+
+
+def test_batched_two_line_solves_are_the_scalar_solves():
+    """One measurement (one pair of lines) solved at many camera poses at once, eq. (5),
+    (8), (11), (13): each row is the scalar solve, failures included."""
+    from systems.planner_math import SolverOptions, solve_two_lines_batch
+
+    rng = np.random.default_rng(21)
+    X_ref = camera_in_reference(rng)
+    pair = [exact_poly(X_ref, n + np.array([0.02, 0.0, -0.01]), rng) for n in NOMINAL]
+    short = [LinePolynomial(p.coefficients, p.eta_min + 0.25, p.eta_max) for p in pair]
+    # Poses of the horizon: the reference pose moved along y_R (some see the line's
+    # point outside the short polynomials' range) and per-pose nominal points.
+    X = [
+        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
+        for dy in np.linspace(-0.08, 0.08, 13)
+    ]
+    nominal = [[n + rng.normal(0.0, 1e-3, 3) * [1, 0, 1] for n in NOMINAL] for _ in X]
+    M = np.array([x.GetAsMatrix4() for x in X])
+    n0, n1 = np.array([n[0] for n in nominal]), np.array([n[1] for n in nominal])
+    for lines, opts in ((pair, None), (short, None), (pair, SolverOptions(max_iterations=2))):
+        batch = solve_two_lines_batch(M, *lines, n0, n1, opts)
+        for i, X_RC in enumerate(X):
+            _same_result(batch, i, solve_two_lines(X_RC, *lines, n0[i], n1[i], opts))
+        assert batch.ok.any() or opts is not None
+    singular = solve_two_lines_batch(M[:3], pair[0], pair[0], NOMINAL[0], NOMINAL[0])
+    for i in range(3):
+        _same_result(singular, i, solve_two_lines(X[i], pair[0], pair[0], *NOMINAL[:1] * 2))
+    assert not singular.ok.any() and singular.failures[0] is SolveFailure.SINGULAR
+
+
+def test_batched_two_line_outcomes_cover_failures():
+    from systems.planner_math import SolverOptions, solve_two_lines_batch
+
+    rng = np.random.default_rng(22)
+    X_ref = camera_in_reference(rng)
+    pair = [exact_poly(X_ref, n + np.array([0.02, 0.0, -0.01]), rng) for n in NOMINAL]
+    short = [LinePolynomial(p.coefficients, p.eta_min + 0.3, p.eta_max) for p in pair]
+    X = [
+        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
+        for dy in np.linspace(-0.1, 0.1, 11)
+    ]
+    M = np.array([x.GetAsMatrix4() for x in X])
+    failures = set()
+    for lines, opts in ((short, None), (pair, SolverOptions(max_iterations=1))):
+        batch = solve_two_lines_batch(M, *lines, *NOMINAL, opts)
+        for i, X_RC in enumerate(X):
+            _same_result(batch, i, solve_two_lines(X_RC, *lines, *NOMINAL, opts))
+        failures |= set(batch.failures)
+    assert {SolveFailure.NONE, SolveFailure.OUT_OF_RANGE, SolveFailure.NO_CONVERGENCE} <= failures
+
+
+def test_batched_one_line_solves_are_the_scalar_solves():
+    """Eq. (5), (8), (12) at many poses at once, including a line behind the camera."""
+    from systems.planner_math import solve_one_line_batch
+
+    rng = np.random.default_rng(23)
+    X_ref = camera_in_reference(rng)
+    poly = exact_poly(X_ref, NOMINAL[0] + np.array([0.03, 0.0, 0.0]), rng)
+    X = [
+        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
+        for dy in np.linspace(-0.12, 0.12, 15)
+    ]
+    X.append(
+        RigidTransform(X_ref.rotation() @ RotationMatrix.MakeXRotation(np.pi), X_ref.translation())
+    )
+    M = np.array([x.GetAsMatrix4() for x in X])
+    nominal = np.array([NOMINAL[0] + [rng.normal(0, 1e-3), 0.0, 0.0] for _ in X])
+    batch = solve_one_line_batch(M, poly, nominal)
+    for i, X_RC in enumerate(X):
+        _same_result(batch, i, solve_one_line(X_RC, poly, nominal[i]))
+    assert batch.ok.sum() >= 5 and batch.failures[-1] is SolveFailure.BEHIND_CAMERA
+
+
+def test_batched_nominal_lines_are_the_scalar_ones():
+    from systems.planner_math import (
+        oblique_nominal_lines_batch,
+        relative_poses,
+        silhouette_nominal_lines_batch,
+    )
+
+    rng = np.random.default_rng(24)
+    p_RG, radius, sides = np.array([0.0, 0.0, 0.1825]), 0.0175, [1, -1]
+    p_RC = np.column_stack(
+        [rng.uniform(0.08, 0.16, 9), rng.uniform(-0.1, 0.1, 9), rng.uniform(-0.35, -0.2, 9)]
+    )
+    sx, sz = rng.uniform(-0.2, 0.2, 9), rng.uniform(-0.2, 0.2, 9)
+    off = rng.uniform(-0.03, 0.03, (9, 2))
+    batch = silhouette_nominal_lines_batch(p_RG, radius, sides, p_RC, sx, sz, off)
+    for i in range(9):
+        scalar = silhouette_nominal_lines(p_RG, radius, sides, p_RC[i], sx[i], sz[i], off[i])
+        np.testing.assert_allclose(batch[i], np.array(scalar), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="inside the tube"):
+        silhouette_nominal_lines_batch(
+            p_RG, radius, sides, [[0.0, 0.5, 0.19]], [0.0], [0.0], [[0.0, 0.0]]
+        )
+    slopes = np.array([0.0, 0.1, -0.17])
+    oblique = oblique_nominal_lines_batch(NOMINAL, 0.003, slopes)
+    for i, slope in enumerate(slopes):
+        expected = NOMINAL if slope == 0.0 else oblique_nominal_lines(NOMINAL, 0.003, slope)
+        np.testing.assert_array_equal(oblique[i], np.array(expected))
+    X_WC = camera_in_reference(rng)
+    X_WR = [camera_in_reference(rng) for _ in range(4)]
+    M_RC = relative_poses(np.array([x.GetAsMatrix4() for x in X_WR]), X_WC.GetAsMatrix4())
+    for i, x in enumerate(X_WR):
+        np.testing.assert_allclose(M_RC[i], (x.inverse() @ X_WC).GetAsMatrix4(), atol=1e-15)
