@@ -176,12 +176,21 @@ def _ik_errors():
 
 def rate_limit_chain(start: np.ndarray, targets: np.ndarray, max_step: float) -> np.ndarray:
     """out[i] = out[i-1] + clip(targets[i] - out[i-1], ±max_step), out[-1] = start."""
-    out = np.empty_like(targets)
+    targets = np.asarray(targets, dtype=float)
     prev = np.asarray(start, dtype=float)
-    for i, target in enumerate(targets):
-        prev = prev + np.minimum(np.maximum(target - prev, -max_step), max_step)
-        out[i] = prev
-    return out
+    if not (np.isfinite(targets).all() and np.isfinite(prev).all()):
+        out = np.empty_like(targets)
+        for i, target in enumerate(targets):
+            prev = prev + np.minimum(np.maximum(target - prev, -max_step), max_step)
+            out[i] = prev
+        return out
+    # The same arithmetic on floats (a chain of scalars: numpy's per-call cost dominates).
+    m = float(max_step)
+    rows, p = [], prev.tolist()
+    for target in targets.tolist():
+        p = [a + min(max(b - a, -m), m) for a, b in zip(p, target, strict=True)]
+        rows.append(p)
+    return np.array(rows, dtype=float).reshape(targets.shape)
 
 
 class _HorizonPlanner(LeafSystem):
@@ -365,6 +374,7 @@ class PathPlanner(_HorizonPlanner):
         if config.evaluate_vertical and len(self._nominal) < 2:
             raise ValueError("planner.evaluate_vertical needs two nominal lines")
         self._options = config.solver_options()
+        self._samples = [int(i) for i in horizon_sample_indices(config.n_d, config.horizon_samples)]
         super().__init__(config.n_d, reference_path, X_WB, X_FT, interface_period_s, q_initial, ik)
 
     @property
@@ -488,10 +498,9 @@ class PathPlanner(_HorizonPlanner):
         of the visible part uses those it visits; the fit takes the visited steps only.
         """
         M_RC = relative_poses(self._path.pose_matrices(times), measurement.X_WC.GetAsMatrix4())
-        samples = [int(i) for i in horizon_sample_indices(self._n_d, self._config.horizon_samples)]
-        cache: dict[int, np.ndarray | str] = dict(
-            zip(samples, self.solve_steps(measurement, M_RC[samples]), strict=True)
-        )
+        samples = self._samples
+        solved = self.solve_steps(measurement, M_RC)
+        cache: dict[int, np.ndarray | str] = {i: solved[i] for i in samples}
         ok = [i for i in samples if not isinstance(cache[i], str)]
         if not ok:
             return str(cache[samples[0]])
@@ -500,8 +509,6 @@ class PathPlanner(_HorizonPlanner):
         before = [i for i in samples if i < ok[0]]
         gaps = [(ok[-1], after[0])] if after else []
         gaps += [(ok[0], before[-1])] if before else []
-        between = [i for good, fail in gaps for i in range(min(good, fail) + 1, max(good, fail))]
-        solved = dict(zip(between, self.solve_steps(measurement, M_RC[between]), strict=True))
         for good, fail in gaps:
             while abs(fail - good) > 1:
                 mid = (good + fail) // 2

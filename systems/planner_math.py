@@ -10,6 +10,7 @@ tcp pose in the reference frame, eq. (3).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -318,17 +319,14 @@ def _nominal_start_batch(R: np.ndarray, t: np.ndarray, p_RN: np.ndarray):
     return p_CN[:, 0] / safe, p_CN[:, 1] / safe, z
 
 
-def _horner_columns(polys) -> tuple[np.ndarray, np.ndarray]:
-    """Coefficients of the lines' polynomials and of their derivatives as columns (one per
-    line, leading zeros to a common degree): `_horner_eval` of both at once is each
-    line's ``xi`` and ``dxi_deta`` (np.polyval's order of operations)."""
+def _horner_columns(polys) -> np.ndarray:
+    """Columns [xi of each line, dxi/deta of each line] of the lines' polynomials (leading
+    zeros to a common length): `_horner_eval` at (eta, eta) gives each line's ``xi`` and
+    ``dxi_deta`` at once, with np.polyval's order of operations."""
     pairs = [p._scalar_coefficients for p in polys]
-
-    def columns(cs):
-        m = max(len(c) for c in cs)
-        return np.array([(0.0,) * (m - len(c)) + c for c in cs]).T
-
-    return columns([c for c, _ in pairs]), columns([d if d else (0.0,) for _, d in pairs])
+    cs = [c for c, _ in pairs] + [d if d else (0.0,) for _, d in pairs]
+    m = max(len(c) for c in cs)
+    return np.array([(0.0,) * (m - len(c)) + c for c in cs]).T
 
 
 def _horner_eval(columns: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -339,9 +337,9 @@ def _horner_eval(columns: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y
 
 
-def _singular(J: np.ndarray, max_condition: float) -> np.ndarray | None:
+def _singular(J: np.ndarray, max_condition: float) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Which of the Jacobians J (k, m, m) `_newton` takes as singular (condition number,
-    2-norm, not below max_condition), or None if none is.
+    2-norm, not below max_condition; None if none is), and J⁻¹ (None if not computed).
 
     cond_2(J) <= |J|_F |J⁻¹|_F, so where that bound is well below max_condition (a
     thousandth: the SVD's own error is far smaller there) J passes without the SVD;
@@ -351,14 +349,14 @@ def _singular(J: np.ndarray, max_condition: float) -> np.ndarray | None:
     except np.linalg.LinAlgError:
         J_inv = None
     if J_inv is not None:
-        bound_sq = np.einsum("kij,kij->k", J, J) * np.einsum("kij,kij->k", J_inv, J_inv)
-        if np.all(bound_sq < (1e-3 * max_condition) ** 2):
-            return None
+        bound_sq = (J * J).sum(axis=(1, 2)) * (J_inv * J_inv).sum(axis=(1, 2))
+        if (bound_sq < (1e-3 * max_condition) ** 2).all():
+            return None, J_inv
     s = np.linalg.svd(J, compute_uv=False)
     with np.errstate(divide="ignore", invalid="ignore"):
         cond = s[:, 0] / s[:, -1]
     singular = ~((s[:, -1] > 0.0) & (cond < max_condition))
-    return singular if singular.any() else None
+    return (singular if singular.any() else None), None
 
 
 def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
@@ -374,42 +372,47 @@ def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
     norms = np.zeros(n)
     failures = [SolveFailure.NONE] * n
     details = [""] * n
-    rows = np.arange(n)
-    r, J = residual_and_jacobian(U, rows)
+    rows, u = np.arange(n), U.copy()  # the problems still going and their iterates
+    r, J = residual_and_jacobian(u, rows)
     count = 0  # the iterations of every problem still going
     while True:
         norm = np.abs(r).max(axis=1)
         norms[rows] = norm
+        iterations[rows] = count
         going = norm > opts.tolerance
         if count >= opts.max_iterations:
             for i in np.flatnonzero(going):
                 failures[rows[i]] = SolveFailure.NO_CONVERGENCE
                 details[rows[i]] = f"after {count}"
             break
-        if not (np.isfinite(J).all() and np.isfinite(r).all()):
+        if not (np.isfinite(norm).all() and np.isfinite(J).all()):
             finite = np.isfinite(J).all(axis=(1, 2)) & np.isfinite(r).all(axis=1)
             for i in np.flatnonzero(going & ~finite):
                 failures[rows[i]] = SolveFailure.NOT_FINITE
             going &= finite
         if not going.all():
             keep = np.flatnonzero(going)
-            rows, r, J = rows[keep], r[keep], J[keep]
-        if len(rows) == 0:
-            break
-        singular = _singular(J, opts.max_condition)
+            rows, u, r, J = rows[keep], u[keep], r[keep], J[keep]
+            if len(rows) == 0:
+                break
+        singular, J_inv = _singular(J, opts.max_condition)
         if singular is not None:
             for i in np.flatnonzero(singular):
                 c = _condition_number(J[i])
                 failures[rows[i]] = SolveFailure.SINGULAR
                 details[rows[i]] = f"condition {c:.3g}"
             keep = np.flatnonzero(~singular)
-            rows, r, J = rows[keep], r[keep], J[keep]
+            rows, u, r, J = rows[keep], u[keep], r[keep], J[keep]
             if len(rows) == 0:
                 break
-        U[rows] = U[rows] - np.linalg.solve(J, r[..., None])[..., 0]
+        # The Newton step J⁻¹ r (by LU where J⁻¹ was not needed for the check).
+        if J_inv is not None:
+            u = u - (J_inv @ r[..., None])[..., 0]
+        else:
+            u = u - np.linalg.solve(J, r[..., None])[..., 0]
+        U[rows] = u
         count += 1
-        iterations[rows] = count
-        r, J = residual_and_jacobian(U[rows], rows)
+        r, J = residual_and_jacobian(u, rows)
     return U, iterations, norms, failures, details
 
 
@@ -456,22 +459,15 @@ def _finish_batch(T, polys, xi, eta, z, p_RN0, newton, opts) -> BatchCorrections
 
 
 # Eq. (8), (11), (13) of two lines: the entries of J[2:6, 0:4] (over xi0, xi1, eta0, eta1)
-# are R entries (sign, row, column) times z0 or z1 (by the column), those of J[2:6, 4:6]
-# (over z0, z1) components of the viewing rays d0, d1 (sign, line, component).
+# are R entries (sign, row, column) times z0 or z1 (z0, z1, z0, z1 by the column).
 _TWO_LINE_R = (
     ((1, 1, 0), (0, 0, 0), (1, 1, 1), (0, 0, 0)),
     ((0, 0, 0), (1, 1, 0), (0, 0, 0), (1, 1, 1)),
     ((1, 0, 0), (-1, 0, 0), (1, 0, 1), (-1, 0, 1)),
     ((1, 2, 0), (-1, 2, 0), (1, 2, 1), (-1, 2, 1)),
 )
-_TWO_LINE_D = ((2, 4, 0, 1), (3, 5, 1, 1), (4, 4, 0, 0), (4, 5, 1, 0), (5, 4, 0, 2), (5, 5, 1, 2))
-_TWO_LINE_D_SIGN = np.array([1.0, 1.0, 1.0, -1.0, 1.0, -1.0])
 _J_R_SIGN, _J_R_ROW, _J_R_COL = np.moveaxis(np.array(_TWO_LINE_R, dtype=float), 2, 0)
 _J_R_ROW, _J_R_COL = _J_R_ROW.astype(int), _J_R_COL.astype(int)
-_D_ROWS, _D_COLS, _D_LINE, _D_COMP = (np.array(c) for c in zip(*_TWO_LINE_D, strict=True))
-_DXI_ROWS, _DXI_COLS = np.array([0, 1]), np.array([2, 3])  # -df/deta in (5)
-_Z_OF_COLUMN = np.array([0, 1, 0, 1])  # J[2:6, 0:4]: xi0, xi1, eta0, eta1
-_XZ = np.array([0, 2])
 
 
 class _RowConstants:
@@ -508,19 +504,24 @@ def solve_two_lines_batch(
     n = len(T)
     R, t = T[:, :3, :3], T[:, :3, 3]
     n0, n1 = _points3(p_RN0, n), _points3(p_RN1, n)
-    xi0, eta0, z0 = _nominal_start_batch(R, t, n0)
-    xi1, eta1, z1 = _nominal_start_batch(R, t, n1)
-    U0 = np.column_stack([xi0, xi1, eta0, eta1, z0, z1])
-    f, df = _horner_columns((poly0, poly1))
-    # Per problem: the columns of R as rows (for the rays), -(n0 - n1) in x and z for (11)
-    # and (13), t_y for (8), and the constant part of J.
-    R0, R1, R2 = R[:, None, :, 0], R[:, None, :, 1], R[:, None, :, 2]
-    t_y = t[:, 1:2]
-    nominal_xz = np.stack([n0[:, _XZ], n1[:, _XZ]], axis=1)
-    J_R = R[:, _J_R_ROW, _J_R_COL] * _J_R_SIGN
+    nominal = np.stack([n0, n1], axis=1)  # (n, line, xyz)
+    # Eq. (6) at the nominal points: the start, u = (xi0, xi1, eta0, eta1, z0, z1).
+    p_CN = np.einsum("nji,nlj->nli", R, nominal - t[:, None, :])
+    z = p_CN[:, :, 2]
+    safe = np.where(np.abs(z) < 1e-12, 1e-12, z)
+    U0 = np.concatenate([p_CN[:, :, 0] / safe, p_CN[:, :, 1] / safe, z], axis=1)
+    f = _horner_columns((poly0, poly1))
     J0 = np.zeros((n, 6, 6))
     J0[:, 0, 0] = J0[:, 1, 1] = 1.0
-    constants = _RowConstants(R0, R1, R2, t_y, nominal_xz, J_R, J0)
+    constants = _RowConstants(
+        R[:, None, :, 0],  # the columns of R as rows, for the rays
+        R[:, None, :, 1],
+        R[:, None, :, 2],
+        t[:, 1:2],
+        nominal[:, :, ::2],  # (x_n, z_n) of each line, for (11) and (13)
+        R[:, _J_R_ROW, _J_R_COL] * _J_R_SIGN,
+        J0,
+    )
 
     def rj(U, rows):
         R0, R1, R2, t_y, nominal_xz, J_R, J0 = constants.of(rows)
@@ -528,15 +529,20 @@ def solve_two_lines_batch(
         # Viewing rays d_l = R (xi_l, eta_l, 1), (n, line, component), and points d_l z_l.
         d = xi[:, :, None] * R0 + eta[:, :, None] * R1 + R2
         p = d * z[:, :, None]
-        e = p[:, :, _XZ] - nominal_xz
+        e = p[:, :, ::2] - nominal_xz
+        fv = _horner_eval(f, np.concatenate([eta, eta], axis=1))  # f_l(eta_l), f_l'(eta_l)
         r = np.empty((len(rows), 6))
-        r[:, 0:2] = xi - _horner_eval(f, eta)  # (5)
+        r[:, 0:2] = xi - fv[:, 0:2]  # (5)
         r[:, 2:4] = p[:, :, 1] + t_y  # (8)
         r[:, 4:6] = e[:, 0] - e[:, 1]  # (11), (13)
         J = J0.copy()
-        J[:, _DXI_ROWS, _DXI_COLS] = -_horner_eval(df, eta)
-        J[:, 2:6, 0:4] = J_R * z[:, None, _Z_OF_COLUMN]
-        J[:, _D_ROWS, _D_COLS] = d[:, _D_LINE, _D_COMP] * _TWO_LINE_D_SIGN
+        J[:, 0, 2] = -fv[:, 2]
+        J[:, 1, 3] = -fv[:, 3]
+        J[:, 2:6, 0:4] = J_R * np.concatenate([z, z], axis=1)[:, None, :]
+        J[:, 2, 4] = d[:, 0, 1]
+        J[:, 3, 5] = d[:, 1, 1]
+        J[:, 4:6, 4] = d[:, 0, ::2]
+        J[:, 4:6, 5] = -d[:, 1, ::2]
         return r, J
 
     newton = _newton_batch(rj, U0, opts)
@@ -554,7 +560,7 @@ def solve_one_line_batch(
     n = len(T)
     R, t = T[:, :3, :3], T[:, :3, 3]
     p_RN = _points3(p_RN, n)
-    f, df = _horner_columns((poly,))
+    f = _horner_columns((poly,))
     R0, R1, R2 = R[:, :, 0], R[:, :, 1], R[:, :, 2]
     J_R = R[:, 1:3, 0:2]
     J0 = np.zeros((n, 3, 3))
@@ -565,12 +571,13 @@ def solve_one_line_batch(
         R0, R1, R2, t_y, t_z, z_n, J_R, J0 = constants.of(rows)
         xi, eta, z = U[:, 0:1], U[:, 1:2], U[:, 2:3]
         d = xi * R0 + eta * R1 + R2
+        fv = _horner_eval(f, np.concatenate([eta, eta], axis=1))  # f(eta), f'(eta)
         r = np.empty((len(rows), 3))
-        r[:, 0:1] = xi - _horner_eval(f, eta)  # (5)
+        r[:, 0] = xi[:, 0] - fv[:, 0]  # (5)
         r[:, 1] = d[:, 1] * z[:, 0] + t_y  # (8)
         r[:, 2] = d[:, 2] * z[:, 0] + t_z - z_n  # (12), z_d = 0
         J = J0.copy()
-        J[:, 0, 1] = -_horner_eval(df, eta)[:, 0]
+        J[:, 0, 1] = -fv[:, 1]
         J[:, 1:3, 0:2] = J_R * z[:, :, None]
         J[:, 1:3, 2] = d[:, 1:3]
         return r, J
@@ -666,27 +673,36 @@ class CorrectionPolynomials(ImmutableValue):
     residual_max: float = 0.0
     sample_count: int = field(default=0)
 
-    def rates(self, times) -> np.ndarray:
-        """d/dt of (x_d, z_d) at ``times`` (inside the fitted times; the end slope outside)."""
-        tau = (
-            np.clip(np.atleast_1d(np.asarray(times, dtype=float)), self.t_lo, self.t_hi) - self.t0
-        ) / self.scale
-        columns = []
-        for coeffs in (self.coeffs_x, self.coeffs_z):
-            d = np.polyval(np.polyder(coeffs), tau) if len(coeffs) > 1 else np.zeros_like(tau)
-            columns.append(d / self.scale)
-        return np.column_stack(columns)
+    @functools.cached_property
+    def _columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The coefficients of x_d and z_d and of their derivatives as columns (leading
+        zeros to a common length; a constant's derivative is 0) for `_horner_eval`."""
+        coeffs = [np.asarray(c, dtype=float) for c in (self.coeffs_x, self.coeffs_z)]
+        derivs = [np.polyder(c) if len(c) > 1 else np.zeros(1) for c in coeffs]
 
-    def evaluate(self, times) -> np.ndarray:
+        def columns(cs):
+            m = max(len(c) for c in cs)
+            return np.column_stack([np.concatenate([np.zeros(m - len(c)), c]) for c in cs])
+
+        return columns(coeffs), columns(derivs)
+
+    def _tau(self, times):
         times = np.atleast_1d(np.asarray(times, dtype=float))
         clipped = np.clip(times, self.t_lo, self.t_hi)
-        tau = (clipped - self.t0) / self.scale
+        return times, clipped, (clipped - self.t0) / self.scale
+
+    def rates(self, times) -> np.ndarray:
+        """d/dt of (x_d, z_d) at ``times`` (inside the fitted times; the end slope outside)."""
+        _, _, tau = self._tau(times)
+        tau2 = np.repeat(tau[:, None], 2, axis=1)
+        return _horner_eval(self._columns[1], tau2) / self.scale
+
+    def evaluate(self, times) -> np.ndarray:
+        times, clipped, tau = self._tau(times)
         dtau = (times - clipped) / self.scale
-        columns = []
-        for coeffs in (self.coeffs_x, self.coeffs_z):
-            slope = np.polyval(np.polyder(coeffs), tau) if len(coeffs) > 1 else 0.0
-            columns.append(np.polyval(coeffs, tau) + slope * dtau)
-        return np.column_stack(columns)
+        tau2 = np.repeat(tau[:, None], 2, axis=1)
+        c, d = self._columns
+        return _horner_eval(c, tau2) + _horner_eval(d, tau2) * dtau[:, None]
 
 
 def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPolynomials:
@@ -701,13 +717,10 @@ def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPol
     t0 = float(times[0])
     scale = float(max(times[-1] - times[0], 1e-9))
     tau = (times - t0) / scale
-    cx = (
-        np.polyfit(tau, corrections[:, 0], deg) if deg > 0 else np.array([corrections[:, 0].mean()])
-    )
-    cz = (
-        np.polyfit(tau, corrections[:, 1], deg) if deg > 0 else np.array([corrections[:, 1].mean()])
-    )
-    fitted = np.column_stack([np.polyval(cx, tau), np.polyval(cz, tau)])
+    # Both columns in one least-squares solve (np.polyfit of a 2-D y).
+    c = np.polyfit(tau, corrections, deg) if deg > 0 else corrections.mean(axis=0)[None, :]
+    cx, cz = c[:, 0].copy(), c[:, 1].copy()
+    fitted = _horner_eval(c, np.repeat(tau[:, None], 2, axis=1))
     return CorrectionPolynomials(
         t0=t0,
         scale=scale,
