@@ -160,9 +160,21 @@ def _nearest_crossings(
     """Per row j: the crossing of the pixel polyline with rows[j] (`_row_crossings`) inside
     [first[j], last[j]] nearest centres[j] (the first such in the polyline's order), or NaN."""
     u, v = uv[:, 0], uv[:, 1]
-    ok = np.isfinite(v[:-1]) & np.isfinite(v[1:]) & (v[:-1] != v[1:])
-    j = np.flatnonzero(ok)
     out = np.full(len(rows), np.nan)
+    if len(rows) == 0:
+        return out
+    # Only the segments that span a searched row can cross one (the others are dropped
+    # before the segment x row arrays; the order of the rest is kept).
+    v0, v1 = v[:-1], v[1:]
+    with np.errstate(invalid="ignore"):
+        ok = (
+            np.isfinite(v0)
+            & np.isfinite(v1)
+            & (v0 != v1)
+            & (np.minimum(v0, v1) <= rows.max())
+            & (np.maximum(v0, v1) >= rows.min())
+        )
+    j = np.flatnonzero(ok)
     if len(j) == 0:
         return out
     v0, v1, u0, u1 = v[j, None], v[j + 1, None], u[j, None], u[j + 1, None]
@@ -204,14 +216,16 @@ def sense_lines(
     margin = int(np.ceil(config.tool_margin_px))
     hits_all: list[tuple[EdgeHit, ...]] = []
     windows: list[Window] = []
+    # Every polyline of the frame in one projection, then per line its edge(s).
+    groups = [lines_W[i] if i < len(lines_W) else None for i in range(len(config.line_kinds))]
+    polylines = [p for g in groups if g is not None for p in (g if isinstance(g, tuple) else (g,))]
+    projected = iter(project_lines(polylines, X_WC_true, true_model) if polylines else ())
     for i in range(len(config.line_kinds)):
         line = lines_W[i] if i < len(lines_W) else None
         if line is None:
             edges = []
-        elif isinstance(line, tuple):
-            edges = project_lines(line, X_WC_true, true_model)
         else:
-            edges = [project_line(line, X_WC_true, true_model)]
+            edges = [next(projected) for _ in range(len(line) if isinstance(line, tuple) else 1)]
         cols = columns_at_rows(expected_px[i] if i < len(expected_px) else None, rows)
         # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
         with np.errstate(invalid="ignore"):
