@@ -163,6 +163,7 @@ class Plan(ImmutableValue):
     last_failure: str = ""
     rejected: int = 0  # measurements that gave no correction
     ik_failures: int = 0
+    ik_solved: np.ndarray | None = None  # per step of q_d: the IK found a solution
 
 
 def default_ik(X_FT: RigidTransform) -> IkFunction:
@@ -186,6 +187,14 @@ def rate_limit_chain(start: np.ndarray, targets: np.ndarray, max_step: float) ->
         return out
     # The same arithmetic on floats (a chain of scalars: numpy's per-call cost dominates).
     m = float(max_step)
+    if targets.ndim == 2 and targets.shape[1] == 2 and prev.shape == (2,):
+        rows, (x, z) = [], prev.tolist()
+        for tx, tz in targets.tolist():
+            dx, dz = tx - x, tz - z
+            x += m if dx > m else (-m if dx < -m else dx)
+            z += m if dz > m else (-m if dz < -m else dz)
+            rows.append((x, z))
+        return np.array(rows, dtype=float).reshape(targets.shape)
     rows, p = [], prev.tolist()
     for target in targets.tolist():
         p = [a + min(max(b - a, -m), m) for a, b in zip(p, target, strict=True)]
@@ -292,12 +301,29 @@ class _HorizonPlanner(LeafSystem):
         raise NotImplementedError
 
     def _joint_horizon(self, times, corrections, state, k):
-        """X_WD = X_WR · Trans(x_d, 0, z_d) and q_d by the IK, each step seeded by the last."""
+        """X_WD = X_WR · Trans(x_d, 0, z_d) and q_d by the IK, each step seeded by the last.
+
+        Returns (q_d, X_WD of the current step, IK failures, solved per step)."""
         if state.step == k - 1 and state.step >= 0:
             seed = state.q_d[min(1, self._n_d)]
         else:
             seed = state.q_d[0]
         corrections = np.asarray(corrections, dtype=float)
+        if self._flange_ik and self._continues(times, corrections, state, k):
+            # The previous plan's steps 1 .. n_d again (same poses, and its own q_d[1] as
+            # the seed of the first: the same chain), only the new last step is solved.
+            M_WD = self._path.pose_matrices(times[[0, -1]])
+            M_WD[:, :3, 3] += (
+                M_WD[:, :3, 0] * corrections[[0, -1], :1]
+                + M_WD[:, :3, 2] * corrections[[0, -1], 1:]
+            )
+            M_BF = self._M_BW @ M_WD[1:] @ self._M_TF
+            q_last, solved_last = kinematics.solve_flange_ik_chain(
+                M_BF[:, :3, :3], M_BF[:, :3, 3], state.q_d[-1]
+            )
+            q = np.vstack([state.q_d[1:], q_last])
+            solved = np.concatenate([state.ik_solved[1:], solved_last])
+            return q, RigidTransform(M_WD[0]), len(solved) - int(np.count_nonzero(solved)), solved
         M_WD = self._path.pose_matrices(times)
         M_WD[:, :3, 3] += M_WD[:, :3, 0] * corrections[:, :1] + M_WD[:, :3, 2] * corrections[:, 1:]
         X_WD0 = RigidTransform(M_WD[0])
@@ -305,16 +331,29 @@ class _HorizonPlanner(LeafSystem):
             # The whole horizon in one batch; an unsolvable step holds the previous q.
             M_BF = self._M_BW @ M_WD @ self._M_TF
             q, solved = kinematics.solve_flange_ik_chain(M_BF[:, :3, :3], M_BF[:, :3, 3], seed)
-            return q, X_WD0, len(solved) - int(np.count_nonzero(solved))
+            return q, X_WD0, len(solved) - int(np.count_nonzero(solved)), solved
         q = np.empty((len(times), NUM_JOINTS))
-        failures = 0
+        solved = np.ones(len(times), dtype=bool)
         for i, M in enumerate(M_WD):
             try:
                 seed = np.asarray(self._ik(self._X_BW @ RigidTransform(M), seed), dtype=float)
             except self._ik_error_types:
-                failures += 1  # hold the previous joint positions
+                solved[i] = False  # hold the previous joint positions
             q[i] = seed
-        return q, X_WD0, failures
+        return q, X_WD0, len(solved) - int(np.count_nonzero(solved)), solved
+
+    @staticmethod
+    def _continues(times, corrections, state, k) -> bool:
+        """Whether steps 0 .. n_d - 1 of this plan are the previous plan's 1 .. n_d (same
+        times and corrections: between two measurements the horizon only shifts)."""
+        return (
+            state.step == k - 1
+            and state.step >= 0
+            and state.ik_solved is not None
+            and len(times) > 1
+            and np.array_equal(times[:-1], state.times[1:])
+            and np.array_equal(corrections[:-1], state.corrections[1:])
+        )
 
 
 class PathPlanner(_HorizonPlanner):
@@ -595,7 +634,7 @@ class PathPlanner(_HorizonPlanner):
         corrections = rate_limit_chain(start, target, rate * self._T)
         if status == TRACKING and not caught_up:
             caught_up = bool(np.max(np.abs(corrections[0] - target[0])) < 1e-12)
-        q_d, X_WD, ik_failures = self._joint_horizon(times, corrections, state, k)
+        q_d, X_WD, ik_failures, ik_solved = self._joint_horizon(times, corrections, state, k)
         return Plan(
             step=k,
             times=times,
@@ -610,6 +649,7 @@ class PathPlanner(_HorizonPlanner):
             last_failure=last_failure,
             rejected=rejected,
             ik_failures=state.ik_failures + ik_failures,
+            ik_solved=ik_solved,
         )
 
 
@@ -638,7 +678,7 @@ class NoSensorPlanner(_HorizonPlanner):
     def _compute(self, context, state: Plan, k: int) -> Plan:
         times = (k + np.arange(self._n_d + 1)) * self._T
         corrections = np.zeros((len(times), 2))
-        q_d, X_WD, ik_failures = self._joint_horizon(times, corrections, state, k)
+        q_d, X_WD, ik_failures, ik_solved = self._joint_horizon(times, corrections, state, k)
         return Plan(
             step=k,
             times=times,
@@ -646,6 +686,7 @@ class NoSensorPlanner(_HorizonPlanner):
             q_d=q_d,
             X_WD=X_WD,
             ik_failures=state.ik_failures + ik_failures,
+            ik_solved=ik_solved,
         )
 
 
