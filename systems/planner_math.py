@@ -855,7 +855,11 @@ def silhouette_nominal_lines_batch(
         i = int(np.argmin(np.where(d > radius, np.inf, d)))
         raise ValueError(f"the camera ({d[i]:.4g} m from the axis) is inside the tube (r {radius})")
     w_hat = w / d[:, None]
-    nrm = np.cross(t, w_hat)
+    # n = t x w_hat, as np.cross computes it.
+    nrm = np.empty_like(w_hat)
+    nrm[:, 0] = t[:, 1] * w_hat[:, 2] - t[:, 2] * w_hat[:, 1]
+    nrm[:, 1] = t[:, 2] * w_hat[:, 0] - t[:, 0] * w_hat[:, 2]
+    nrm[:, 2] = t[:, 0] * w_hat[:, 1] - t[:, 1] * w_hat[:, 0]
     rho = radius / d
     across = np.sqrt(1.0 - rho**2)
     flip = np.where(nrm[:, 0] >= 0.0, 1.0, -1.0)
