@@ -4,9 +4,14 @@ At every interface step k the planner produces the desired joint positions of th
 steps k .. k + n_d. For each reference pose X_WR(t_k + i T) the camera pose at the
 exposure of the newest valid measurement gives X_RC = X_WR⁻¹ · X_WC, from which
 `planner_math` solves the correction (x_d, z_d), eq. (5)-(13). Only a few horizon steps
-are solved; the corrections are fitted with polynomials in time (the paper's trick) and
-read out for all steps. X_WD = X_WR · Trans(x_d, 0, z_d), q_d by the IK seeded with the
-previous step.
+enter the fit (the samples and the bisection's steps); the corrections are fitted with
+polynomials in time (the paper's trick) and read out for all steps. X_WD = X_WR ·
+Trans(x_d, 0, z_d), q_d by the IK seeded with the previous step.
+
+Speed: the Newton solves of one measurement run batched over the horizon steps (one
+solve of all steps, of which the fit uses the visited ones, and one of the second pass),
+and between two measurements (the planner runs faster than the camera) only the new
+last step of the joint horizon is solved: the rest is the previous plan's.
 
 Timing: the outputs at any time t in [t_k, t_(k+1)) belong to step k = floor(t / T). A
 consumer that samples them in its own periodic update at t_k therefore gets step k's
@@ -532,9 +537,9 @@ class PathPlanner(_HorizonPlanner):
     ) -> CorrectionPolynomials | str:
         """The paper's horizon trick: solve a few steps, fit polynomials in time.
 
-        The sampled steps are solved together, then the steps between the last (first)
-        good sample and the next failed one, of which the bisection that finds the end
-        of the visible part uses those it visits; the fit takes the visited steps only.
+        All steps are solved in one batch (cheaper than the samples and the bisection's
+        steps one after the other); the samples and the steps the bisection for the end
+        of the visible part visits are read from it, and only those enter the fit.
         """
         M_RC = relative_poses(self._path.pose_matrices(times), measurement.X_WC.GetAsMatrix4())
         samples = self._samples
