@@ -422,30 +422,24 @@ def _finish_batch(T, polys, xi, eta, z, p_RN0, newton, opts) -> BatchCorrections
     lo = np.array([p.eta_min - opts.eta_margin for p in polys])
     hi = np.array([p.eta_max + opts.eta_margin for p in polys])
     with np.errstate(invalid="ignore"):
-        good = (
-            np.isfinite(xi).all(axis=1)
-            & np.isfinite(eta).all(axis=1)
-            & np.isfinite(z).all(axis=1)
-            & (z >= opts.min_depth_m).all(axis=1)
-            & ((lo <= eta) & (eta <= hi)).all(axis=1)
-        )
+        finite = np.isfinite(xi).all(axis=1) & np.isfinite(eta).all(axis=1)
+        finite &= np.isfinite(z).all(axis=1)
+        in_front = (z >= opts.min_depth_m).all(axis=1)
+        covered = (lo <= eta) & (eta <= hi)  # poly.covers(eta, margin) per line
+        good = finite & in_front & covered.all(axis=1)
     # The rows that fail a check: which check, in `_finish`'s order.
-    for i in np.flatnonzero(~good):
+    for i in np.flatnonzero(~good).tolist():
         if failures[i] is not SolveFailure.NONE:
             continue
-        if not (np.isfinite(xi[i]).all() and np.isfinite(eta[i]).all() and np.isfinite(z[i]).all()):
+        if not finite[i]:
             failures[i], details[i] = SolveFailure.NOT_FINITE, ""
-        elif np.any(z[i] < opts.min_depth_m):
+        elif not in_front[i]:
             failures[i], details[i] = SolveFailure.BEHIND_CAMERA, f"depth {np.min(z[i]):.4g} m"
         else:
-            for j, poly in enumerate(polys):
-                e = float(eta[i, j])
-                if not poly.covers(e, opts.eta_margin):
-                    failures[i] = SolveFailure.OUT_OF_RANGE
-                    details[i] = (
-                        f"line {j}: eta {e:.4f} not in [{poly.eta_min:.4f}, {poly.eta_max:.4f}]"
-                    )
-                    break
+            j = int(np.argmin(covered[i]))
+            poly, e = polys[j], float(eta[i, j])
+            failures[i] = SolveFailure.OUT_OF_RANGE
+            details[i] = f"line {j}: eta {e:.4f} not in [{poly.eta_min:.4f}, {poly.eta_max:.4f}]"
     ok = good & np.array([f is SolveFailure.NONE for f in failures], dtype=bool)
     R, t = T[:, :3, :3], T[:, :3, 3]
     with np.errstate(invalid="ignore"):
