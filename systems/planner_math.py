@@ -362,8 +362,9 @@ def _singular(J: np.ndarray, max_condition: float) -> tuple[np.ndarray | None, n
 def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
     """`_newton` of N problems at once, each stopping by `_newton`'s own rules.
 
-    ``residual_and_jacobian(U, rows)`` gives the residuals (k, m) and Jacobians (k, m, m)
-    of the problems ``rows`` at their iterates U (k, m). Returns (U, iterations, residual
+    ``residual_and_jacobian(U, rows)`` gives the residuals (k, m) of the problems ``rows``
+    at their iterates U (k, m) and a function that gives their Jacobians (k, m, m) (not
+    needed once all have converged). Returns (U, iterations, residual
     norms, failures, details), per problem what `_newton` returns for it.
     """
     U = np.array(U0, dtype=float)
@@ -373,7 +374,7 @@ def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
     failures = [SolveFailure.NONE] * n
     details = [""] * n
     rows, u = np.arange(n), U.copy()  # the problems still going and their iterates
-    r, J = residual_and_jacobian(u, rows)
+    r, jacobian = residual_and_jacobian(u, rows)
     count = 0  # the iterations of every problem still going
     while True:
         norm = np.abs(r).max(axis=1)
@@ -385,6 +386,9 @@ def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
                 failures[rows[i]] = SolveFailure.NO_CONVERGENCE
                 details[rows[i]] = f"after {count}"
             break
+        if not going.any():
+            break
+        J = jacobian()
         if not (np.isfinite(norm).all() and np.isfinite(J).all()):
             finite = np.isfinite(J).all(axis=(1, 2)) & np.isfinite(r).all(axis=1)
             for i in np.flatnonzero(going & ~finite):
@@ -412,7 +416,7 @@ def _newton_batch(residual_and_jacobian, U0: np.ndarray, opts: SolverOptions):
             u = u - np.linalg.solve(J, r[..., None])[..., 0]
         U[rows] = u
         count += 1
-        r, J = residual_and_jacobian(u, rows)
+        r, jacobian = residual_and_jacobian(u, rows)
     return U, iterations, norms, failures, details
 
 
@@ -529,15 +533,19 @@ def solve_two_lines_batch(
         r[:, 0:2] = xi - fv[:, 0:2]  # (5)
         r[:, 2:4] = p[:, :, 1] + t_y  # (8)
         r[:, 4:6] = e[:, 0] - e[:, 1]  # (11), (13)
-        J = J0.copy()
-        J[:, 0, 2] = -fv[:, 2]
-        J[:, 1, 3] = -fv[:, 3]
-        J[:, 2:6, 0:4] = J_R * np.concatenate([z, z], axis=1)[:, None, :]
-        J[:, 2, 4] = d[:, 0, 1]
-        J[:, 3, 5] = d[:, 1, 1]
-        J[:, 4:6, 4] = d[:, 0, ::2]
-        J[:, 4:6, 5] = -d[:, 1, ::2]
-        return r, J
+
+        def jacobian():
+            J = J0.copy()
+            J[:, 0, 2] = -fv[:, 2]
+            J[:, 1, 3] = -fv[:, 3]
+            J[:, 2:6, 0:4] = J_R * np.concatenate([z, z], axis=1)[:, None, :]
+            J[:, 2, 4] = d[:, 0, 1]
+            J[:, 3, 5] = d[:, 1, 1]
+            J[:, 4:6, 4] = d[:, 0, ::2]
+            J[:, 4:6, 5] = -d[:, 1, ::2]
+            return J
+
+        return r, jacobian
 
     newton = _newton_batch(rj, U0, opts)
     U = newton[0]
@@ -570,11 +578,15 @@ def solve_one_line_batch(
         r[:, 0] = xi[:, 0] - fv[:, 0]  # (5)
         r[:, 1] = d[:, 1] * z[:, 0] + t_y  # (8)
         r[:, 2] = d[:, 2] * z[:, 0] + t_z - z_n  # (12), z_d = 0
-        J = J0.copy()
-        J[:, 0, 1] = -fv[:, 1]
-        J[:, 1:3, 0:2] = J_R * z[:, :, None]
-        J[:, 1:3, 2] = d[:, 1:3]
-        return r, J
+
+        def jacobian():
+            J = J0.copy()
+            J[:, 0, 1] = -fv[:, 1]
+            J[:, 1:3, 0:2] = J_R * z[:, :, None]
+            J[:, 1:3, 2] = d[:, 1:3]
+            return J
+
+        return r, jacobian
 
     newton = _newton_batch(rj, np.column_stack(_nominal_start_batch(R, t, p_RN)), opts)
     U = newton[0]
