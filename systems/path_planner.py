@@ -4,9 +4,14 @@ At every interface step k the planner produces the desired joint positions of th
 steps k .. k + n_d. For each reference pose X_WR(t_k + i T) the camera pose at the
 exposure of the newest valid measurement gives X_RC = X_WR⁻¹ · X_WC, from which
 `planner_math` solves the correction (x_d, z_d), eq. (5)-(13). Only a few horizon steps
-are solved; the corrections are fitted with polynomials in time (the paper's trick) and
-read out for all steps. X_WD = X_WR · Trans(x_d, 0, z_d), q_d by the IK seeded with the
-previous step.
+enter the fit (the samples and the bisection's steps); the corrections are fitted with
+polynomials in time (the paper's trick) and read out for all steps. X_WD = X_WR ·
+Trans(x_d, 0, z_d), q_d by the IK seeded with the previous step.
+
+Speed: the Newton solves of one measurement run batched over the horizon steps (one
+solve of all steps, of which the fit uses the visited ones, and one of the second pass),
+and between two measurements (the planner runs faster than the camera) only the new
+last step of the joint horizon is solved: the rest is the previous plan's.
 
 Timing: the outputs at any time t in [t_k, t_(k+1)) belong to step k = floor(t / T). A
 consumer that samples them in its own periodic update at t_k therefore gets step k's
@@ -46,9 +51,14 @@ from systems.planner_math import (
     fuse_corrections,
     horizon_sample_indices,
     oblique_nominal_lines,
+    oblique_nominal_lines_batch,
+    relative_poses,
     silhouette_nominal_lines,
+    silhouette_nominal_lines_batch,
     solve_one_line,
+    solve_one_line_batch,
     solve_two_lines,
+    solve_two_lines_batch,
 )
 
 IkFunction = Callable[[RigidTransform, np.ndarray], np.ndarray]
@@ -158,6 +168,7 @@ class Plan(ImmutableValue):
     last_failure: str = ""
     rejected: int = 0  # measurements that gave no correction
     ik_failures: int = 0
+    ik_solved: np.ndarray | None = None  # per step of q_d: the IK found a solution
 
 
 def default_ik(X_FT: RigidTransform) -> IkFunction:
@@ -171,12 +182,29 @@ def _ik_errors():
 
 def rate_limit_chain(start: np.ndarray, targets: np.ndarray, max_step: float) -> np.ndarray:
     """out[i] = out[i-1] + clip(targets[i] - out[i-1], ±max_step), out[-1] = start."""
-    out = np.empty_like(targets)
+    targets = np.asarray(targets, dtype=float)
     prev = np.asarray(start, dtype=float)
-    for i, target in enumerate(targets):
-        prev = prev + np.minimum(np.maximum(target - prev, -max_step), max_step)
-        out[i] = prev
-    return out
+    if not (np.isfinite(targets).all() and np.isfinite(prev).all()):
+        out = np.empty_like(targets)
+        for i, target in enumerate(targets):
+            prev = prev + np.minimum(np.maximum(target - prev, -max_step), max_step)
+            out[i] = prev
+        return out
+    # The same arithmetic on floats (a chain of scalars: numpy's per-call cost dominates).
+    m = float(max_step)
+    if targets.ndim == 2 and targets.shape[1] == 2 and prev.shape == (2,):
+        rows, (x, z) = [], prev.tolist()
+        for tx, tz in targets.tolist():
+            dx, dz = tx - x, tz - z
+            x += m if dx > m else (-m if dx < -m else dx)
+            z += m if dz > m else (-m if dz < -m else dz)
+            rows.append((x, z))
+        return np.array(rows, dtype=float).reshape(targets.shape)
+    rows, p = [], prev.tolist()
+    for target in targets.tolist():
+        p = [a + min(max(b - a, -m), m) for a, b in zip(p, target, strict=True)]
+        rows.append(p)
+    return np.array(rows, dtype=float).reshape(targets.shape)
 
 
 class _HorizonPlanner(LeafSystem):
@@ -278,12 +306,29 @@ class _HorizonPlanner(LeafSystem):
         raise NotImplementedError
 
     def _joint_horizon(self, times, corrections, state, k):
-        """X_WD = X_WR · Trans(x_d, 0, z_d) and q_d by the IK, each step seeded by the last."""
+        """X_WD = X_WR · Trans(x_d, 0, z_d) and q_d by the IK, each step seeded by the last.
+
+        Returns (q_d, X_WD of the current step, IK failures, solved per step)."""
         if state.step == k - 1 and state.step >= 0:
             seed = state.q_d[min(1, self._n_d)]
         else:
             seed = state.q_d[0]
         corrections = np.asarray(corrections, dtype=float)
+        if self._flange_ik and self._continues(times, corrections, state, k):
+            # The previous plan's steps 1 .. n_d again (same poses, and its own q_d[1] as
+            # the seed of the first: the same chain), only the new last step is solved.
+            M_WD = self._path.pose_matrices(times[[0, -1]])
+            M_WD[:, :3, 3] += (
+                M_WD[:, :3, 0] * corrections[[0, -1], :1]
+                + M_WD[:, :3, 2] * corrections[[0, -1], 1:]
+            )
+            M_BF = self._M_BW @ M_WD[1:] @ self._M_TF
+            q_last, solved_last = kinematics.solve_flange_ik_chain(
+                M_BF[:, :3, :3], M_BF[:, :3, 3], state.q_d[-1]
+            )
+            q = np.vstack([state.q_d[1:], q_last])
+            solved = np.concatenate([state.ik_solved[1:], solved_last])
+            return q, RigidTransform(M_WD[0]), len(solved) - int(np.count_nonzero(solved)), solved
         M_WD = self._path.pose_matrices(times)
         M_WD[:, :3, 3] += M_WD[:, :3, 0] * corrections[:, :1] + M_WD[:, :3, 2] * corrections[:, 1:]
         X_WD0 = RigidTransform(M_WD[0])
@@ -291,16 +336,29 @@ class _HorizonPlanner(LeafSystem):
             # The whole horizon in one batch; an unsolvable step holds the previous q.
             M_BF = self._M_BW @ M_WD @ self._M_TF
             q, solved = kinematics.solve_flange_ik_chain(M_BF[:, :3, :3], M_BF[:, :3, 3], seed)
-            return q, X_WD0, len(solved) - int(np.count_nonzero(solved))
+            return q, X_WD0, len(solved) - int(np.count_nonzero(solved)), solved
         q = np.empty((len(times), NUM_JOINTS))
-        failures = 0
+        solved = np.ones(len(times), dtype=bool)
         for i, M in enumerate(M_WD):
             try:
                 seed = np.asarray(self._ik(self._X_BW @ RigidTransform(M), seed), dtype=float)
             except self._ik_error_types:
-                failures += 1  # hold the previous joint positions
+                solved[i] = False  # hold the previous joint positions
             q[i] = seed
-        return q, X_WD0, failures
+        return q, X_WD0, len(solved) - int(np.count_nonzero(solved)), solved
+
+    @staticmethod
+    def _continues(times, corrections, state, k) -> bool:
+        """Whether steps 0 .. n_d - 1 of this plan are the previous plan's 1 .. n_d (same
+        times and corrections: between two measurements the horizon only shifts)."""
+        return (
+            state.step == k - 1
+            and state.step >= 0
+            and state.ik_solved is not None
+            and len(times) > 1
+            and np.array_equal(times[:-1], state.times[1:])
+            and np.array_equal(corrections[:-1], state.corrections[1:])
+        )
 
 
 class PathPlanner(_HorizonPlanner):
@@ -360,6 +418,7 @@ class PathPlanner(_HorizonPlanner):
         if config.evaluate_vertical and len(self._nominal) < 2:
             raise ValueError("planner.evaluate_vertical needs two nominal lines")
         self._options = config.solver_options()
+        self._samples = [int(i) for i in horizon_sample_indices(config.n_d, config.horizon_samples)]
         super().__init__(config.n_d, reference_path, X_WB, X_FT, interface_period_s, q_initial, ik)
 
     @property
@@ -409,46 +468,99 @@ class PathPlanner(_HorizonPlanner):
                 return solve_one_line(X_RC, line.polynomial, p_RN, self._options)
         return "no valid line"
 
+    def solve_steps(
+        self,
+        measurement: LineMeasurement,
+        M_RC: np.ndarray,
+        heading_slopes=None,
+        vertical_slopes=None,
+        axis_offsets=None,
+    ) -> list[np.ndarray | str]:
+        """`solve` of N horizon steps at once, with the camera poses M_RC (N, 4, 4) in their
+        reference frames; per step the correction (x_d, z_d) or why there is none
+        (including a correction beyond max_correction_m). Slopes and offsets (N,), (N, 2)
+        as in `solve` (None: the nominal lines as given)."""
+        lines = measurement.lines
+        n = len(M_RC)
+        if n == 0:
+            return []
+        nominal = np.array(self._nominal)
+        if self._silhouette is not None and axis_offsets is not None:
+            p_RG, radius, sides = self._silhouette
+            vertical = vertical_slopes if self._config.evaluate_vertical else np.zeros(n)
+            nominal = silhouette_nominal_lines_batch(
+                p_RG, radius, sides, M_RC[:, :3, 3], heading_slopes, vertical, axis_offsets
+            )
+        elif heading_slopes is not None and self._guide_x is not None:
+            nominal = oblique_nominal_lines_batch(nominal, self._guide_x, heading_slopes)
+        else:
+            nominal = np.broadcast_to(nominal, (n, *nominal.shape))
+        if self._config.evaluate_vertical:
+            if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
+                return ["two-line mode needs both lines valid"] * n
+            out = solve_two_lines_batch(
+                M_RC,
+                lines[0].polynomial,
+                lines[1].polynomial,
+                nominal[:, 0],
+                nominal[:, 1],
+                self._options,
+            )
+        else:
+            line = next(
+                (
+                    j
+                    for j, (line, _) in enumerate(zip(lines, self._nominal, strict=False))
+                    if line.valid and line.polynomial is not None
+                ),
+                None,
+            )
+            if line is None:
+                return ["no valid line"] * n
+            out = solve_one_line_batch(
+                M_RC, lines[line].polynomial, nominal[:, line], self._options
+            )
+        limit = self._config.max_correction_m
+        results: list[np.ndarray | str] = []
+        for i in range(n):
+            x_d, z_d = float(out.x_d[i]), float(out.z_d[i])
+            if not out.ok[i]:
+                results.append(out.reason(i))
+            elif max(abs(x_d), abs(z_d)) > limit:
+                results.append(f"correction ({x_d:.3f}, {z_d:.3f}) m beyond max_correction_m")
+            else:
+                results.append(np.array([x_d, z_d]))
+        return results
+
     def corrections_from(
         self, measurement: LineMeasurement, times: np.ndarray
     ) -> CorrectionPolynomials | str:
-        """The paper's horizon trick: solve a few steps, fit polynomials in time."""
-        cache: dict[int, np.ndarray | str] = {}
-        limit = self._config.max_correction_m
+        """The paper's horizon trick: solve a few steps, fit polynomials in time.
 
-        def solve_at(i: int):
-            if i not in cache:
-                r = self.solve(measurement, self._path.pose(times[i]))
-                if isinstance(r, str):
-                    cache[i] = r
-                elif not r.ok:
-                    cache[i] = r.reason
-                elif max(abs(r.x_d), abs(r.z_d)) > limit:
-                    cache[i] = f"correction ({r.x_d:.3f}, {r.z_d:.3f}) m beyond max_correction_m"
-                else:
-                    cache[i] = r.correction
-            return cache[i]
-
-        samples = horizon_sample_indices(self._n_d, self._config.horizon_samples)
-        ok = [i for i in samples if not isinstance(solve_at(i), str)]
+        All steps are solved in one batch (cheaper than the samples and the bisection's
+        steps one after the other); the samples and the steps the bisection for the end
+        of the visible part visits are read from it, and only those enter the fit.
+        """
+        M_RC = relative_poses(self._path.pose_matrices(times), measurement.X_WC.GetAsMatrix4())
+        samples = self._samples
+        solved = self.solve_steps(measurement, M_RC)
+        cache: dict[int, np.ndarray | str] = {i: solved[i] for i in samples}
+        ok = [i for i in samples if not isinstance(cache[i], str)]
         if not ok:
-            return str(solve_at(samples[0]))
-
-        def bisect(good: int, fail: int) -> None:
+            return str(cache[samples[0]])
+        # The visible part of the horizon ends between an ok sample and a failed one.
+        after = [i for i in samples if i > ok[-1]]
+        before = [i for i in samples if i < ok[0]]
+        gaps = [(ok[-1], after[0])] if after else []
+        gaps += [(ok[0], before[-1])] if before else []
+        for good, fail in gaps:
             while abs(fail - good) > 1:
                 mid = (good + fail) // 2
-                if isinstance(solve_at(mid), str):
+                cache[mid] = solved[mid]
+                if isinstance(cache[mid], str):
                     fail = mid
                 else:
                     good = mid
-
-        # The visible part of the horizon ends between an ok sample and a failed one.
-        after = [i for i in samples if i > ok[-1]]
-        if after:
-            bisect(ok[-1], after[0])
-        before = [i for i in samples if i < ok[0]]
-        if before:
-            bisect(ok[0], before[-1])
         good_steps = sorted(i for i, v in cache.items() if not isinstance(v, str))
         degree = self._config.correction_poly_degree
         fit = fit_correction_polynomials(
@@ -458,25 +570,21 @@ class PathPlanner(_HorizonPlanner):
             return fit
         # Second pass: the line's slope (and place) from the first fit, then the oblique
         # cut's lines.
-        speeds = np.array([self._path.speed(times[i]) for i in good_steps])
+        speeds = self._path.speed(times[good_steps])
         slopes = fit.rates(times[good_steps]) / np.maximum(speeds, 1e-9)[:, None]
         slopes[speeds < 0.05] = 0.0
         offsets = fit.evaluate(times[good_steps]) if self._silhouette is not None else None
-        refined_steps, refined = [], []
-        for n, (i, slope) in enumerate(zip(good_steps, slopes, strict=True)):
-            r = self.solve(
-                measurement,
-                self._path.pose(times[i]),
-                float(slope[0]),
-                float(slope[1]),
-                None if offsets is None else offsets[n],
-            )
-            if not isinstance(r, str) and r.ok and max(abs(r.x_d), abs(r.z_d)) <= limit:
-                refined_steps.append(i)
-                refined.append(r.correction)
+        refined = self.solve_steps(
+            measurement, M_RC[good_steps], slopes[:, 0], slopes[:, 1], offsets
+        )
+        refined_steps = [
+            i for i, r in zip(good_steps, refined, strict=True) if not isinstance(r, str)
+        ]
         if not refined_steps:
             return fit
-        return fit_correction_polynomials(times[refined_steps], np.array(refined), degree)
+        return fit_correction_polynomials(
+            times[refined_steps], np.array([r for r in refined if not isinstance(r, str)]), degree
+        )
 
     def corrections_every_step(self, measurement: LineMeasurement, times: np.ndarray):
         """Solve every horizon step (for comparison with the polynomial representation)."""
@@ -531,7 +639,7 @@ class PathPlanner(_HorizonPlanner):
         corrections = rate_limit_chain(start, target, rate * self._T)
         if status == TRACKING and not caught_up:
             caught_up = bool(np.max(np.abs(corrections[0] - target[0])) < 1e-12)
-        q_d, X_WD, ik_failures = self._joint_horizon(times, corrections, state, k)
+        q_d, X_WD, ik_failures, ik_solved = self._joint_horizon(times, corrections, state, k)
         return Plan(
             step=k,
             times=times,
@@ -546,6 +654,7 @@ class PathPlanner(_HorizonPlanner):
             last_failure=last_failure,
             rejected=rejected,
             ik_failures=state.ik_failures + ik_failures,
+            ik_solved=ik_solved,
         )
 
 
@@ -574,7 +683,7 @@ class NoSensorPlanner(_HorizonPlanner):
     def _compute(self, context, state: Plan, k: int) -> Plan:
         times = (k + np.arange(self._n_d + 1)) * self._T
         corrections = np.zeros((len(times), 2))
-        q_d, X_WD, ik_failures = self._joint_horizon(times, corrections, state, k)
+        q_d, X_WD, ik_failures, ik_solved = self._joint_horizon(times, corrections, state, k)
         return Plan(
             step=k,
             times=times,
@@ -582,6 +691,7 @@ class NoSensorPlanner(_HorizonPlanner):
             q_d=q_d,
             X_WD=X_WD,
             ik_failures=state.ik_failures + ik_failures,
+            ik_solved=ik_solved,
         )
 
 
