@@ -30,6 +30,8 @@ from systems.feedforward import (
     FeedforwardConfig,
     FeedforwardController,
     FeedforwardParameters,
+    Regularization,
+    command_noise_gain,
     fit_inverse_model,
     refine_parameters,
 )
@@ -39,6 +41,17 @@ from systems.interfaces import NUM_JOINTS
 from systems.rates import DEFAULT_RATES, RatesConfig
 
 DEFAULT_OUTPUT = REPO_ROOT / "models" / "feedforward" / "kr6_default.yaml"
+# The default structure: a long window of past desired positions and no past-command
+# (ARX) terms. The ARX recursion's slow poles (|z| up to 0.97) multiplied the noise of
+# the predicted horizon by up to 1 / (1 - sum a) ~ 30 at low frequency, which the arm
+# follows; 40 past samples (0.48 s) cover the servo's slow modes instead, on the
+# desired motion alone (README, "Feedforward and horizon noise").
+DEFAULT_N_PAST = 40
+DEFAULT_N_COMMANDS = 0
+# Errors in variables: white horizon noise of 3 urad assumed by the fit (chosen on the
+# validation motions: lowers the noise gain ~15 % and keeps the clean tracking; 1e-5
+# already loses tracking of 3.5 Hz lateral corrections).
+DEFAULT_REGULARIZATION = Regularization(ridge=1.0e-7, horizon_noise_rad=3.0e-6)
 
 
 @dataclass
@@ -101,10 +114,20 @@ def kr6_robot(builder: DiagramBuilder, setup: RobotSetup) -> RobotHandles:
 class HorizonSource(LeafSystem):
     """Replays a table of desired positions q_d(k) (K, 6) as the predictive interface:
     at t = k T the output is [q_d(k), ..., q_d(k + n_d)]; the last row is held after the
-    end (the arm stops there)."""
+    end (the arm stops there). With `noise_rad` > 0, every entry of every horizon gets
+    fresh white noise of that size (deterministic per seed and k): a noisy prediction."""
 
-    def __init__(self, q_d: np.ndarray, n_d: int, interface_period_s: float):
+    def __init__(
+        self,
+        q_d: np.ndarray,
+        n_d: int,
+        interface_period_s: float,
+        noise_rad: float = 0.0,
+        noise_seed: int = 0,
+    ):
         super().__init__()
+        self._noise = float(noise_rad)
+        self._seed = int(noise_seed)
         q_d = np.asarray(q_d, dtype=float).reshape(-1, NUM_JOINTS)
         self._table = np.vstack([q_d, np.repeat(q_d[-1:], n_d + 1, axis=0)])
         self._K = len(q_d)
@@ -119,7 +142,12 @@ class HorizonSource(LeafSystem):
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         k = int(np.clip(np.floor(context.get_time() / self._period + 1e-6), 0, self._K))
-        output.SetFromVector(self._table[k : k + self._n_d + 1].ravel())
+        horizon = self._table[k : k + self._n_d + 1]
+        if self._noise > 0:
+            # Fresh noise per update instant, the same whenever instant k is evaluated.
+            rng = np.random.default_rng([self._seed, k])
+            horizon = horizon + self._noise * rng.standard_normal(horizon.shape)
+        output.SetFromVector(horizon.ravel())
 
 
 @dataclass
@@ -146,10 +174,13 @@ def run_motion(
     n_d: int = 20,
     robot_factory: RobotFactory = kr6_robot,
     payload_schedule: Sequence[tuple[float, float]] = (),
+    horizon_noise_rad: float = 0.0,
+    noise_seed: int = 0,
 ) -> MotionRecord:
     """Simulate the robot following q_d (K, 6; q_d[0] = start at rest) through the
     FeedforwardController (feedback only if params is None). `payload_schedule`:
-    (time s, payload kg) changes during the run."""
+    (time s, payload kg) changes during the run; `horizon_noise_rad`: white noise on the
+    predicted horizons (HorizonSource)."""
     setup = setup or RobotSetup()
     T = setup.rates.interface_period_s
     q_d = np.asarray(q_d, dtype=float).reshape(-1, NUM_JOINTS)
@@ -157,7 +188,7 @@ def run_motion(
     config = dataclasses.replace(config, n_d=n_d, enabled=params is not None)
     builder = DiagramBuilder()
     robot = robot_factory(builder, setup)
-    source = builder.AddSystem(HorizonSource(q_d, n_d, T))
+    source = builder.AddSystem(HorizonSource(q_d, n_d, T, horizon_noise_rad, noise_seed))
     ff = builder.AddSystem(
         FeedforwardController(config, params, n_d, T, q_d[0], setup.rates.plant_time_step_s)
     )
@@ -351,12 +382,42 @@ def tracking_errors(
     }
 
 
+def horizon_noise_gain(
+    params: FeedforwardParameters,
+    q_d: np.ndarray,
+    noise_rad: float = 1.0e-4,
+    setup: RobotSetup | None = None,
+    n_d: int = 20,
+    seed: int = 0,
+    robot_factory: RobotFactory = kr6_robot,
+    interval: tuple[float, float] | None = None,
+) -> dict:
+    """The tracking error's response to white noise of `noise_rad` on every entry of
+    every predicted horizon, on the plant: q_d run twice, clean and noisy; per joint
+    RMS(q_a,noisy - q_a,clean) / noise (`joint`, dimensionless), and the tcp's RMS
+    deviation per radian of noise (`tcp_m_per_rad`), over `interval` (default: all)."""
+    kw = dict(setup=setup, n_d=n_d, robot_factory=robot_factory)
+    clean = run_motion(q_d, params, **kw)
+    noisy = run_motion(q_d, params, horizon_noise_rad=noise_rad, noise_seed=seed, **kw)
+    sel = slice(None)
+    if interval is not None:
+        sel = (clean.t >= interval[0]) & (clean.t <= interval[1])
+    dev = noisy.q_a[sel] - clean.q_a[sel]
+    tcp = tcp_errors_m(noisy.q_a[sel], clean.q_a[sel])
+    return {
+        "joint": np.sqrt(np.mean(dev**2, axis=0)) / noise_rad,
+        "tcp_m_per_rad": float(np.sqrt(np.mean(tcp**2)) / noise_rad),
+    }
+
+
 @dataclass
 class LearningResult:
     params: FeedforwardParameters
     # Validation errors: index 0 = feedback only, then one per pass.
     errors: list[dict]
     residuals_rad: list[np.ndarray]
+    # horizon_noise_gain of the final filter on the validation motion.
+    plant_noise_gain: dict = field(default_factory=dict)
 
 
 def learn(
@@ -365,22 +426,34 @@ def learn(
     passes: int = 3,
     setup: RobotSetup | None = None,
     n_d: int = 20,
-    n_past: int = 6,
+    n_past: int = DEFAULT_N_PAST,
     coupling_leads: Sequence[int] = (2, 6),
     product_leads: Sequence[int] = (2,),
-    n_commands: int = 2,
+    n_commands: int = DEFAULT_N_COMMANDS,
     coupling: bool = True,
-    ridge: float = 1e-7,
+    regularization: Regularization | None = None,
     robot_factory: RobotFactory = kr6_robot,
     margin_steps: int = 0,
     verbose: bool = True,
+    noise_rad: float = 1.0e-4,
+    n_future: int | None = None,
 ) -> LearningResult:
     """Learning passes (ref. [9]): run the excitations with the current filter, add the
-    records to the data, refit the inverse model, measure the validation error."""
+    records to the data, refit the inverse model, measure the validation error. After
+    each pass also the filter's horizon-noise gains: of the command (pure,
+    `command_noise_gain`) and, at the end, of the tracking on the plant
+    (`horizon_noise_gain` on the validation motion, white noise of `noise_rad`)."""
+    reg = DEFAULT_REGULARIZATION if regularization is None else regularization
+    reg.validate()
     setup = setup or RobotSetup()
     T = setup.rates.interface_period_s
     structure = FeedforwardParameters.zeros(
-        n_d, n_past, list(coupling_leads), T, list(product_leads), n_commands
+        n_d if n_future is None else n_future,
+        n_past,
+        list(coupling_leads),
+        T,
+        list(product_leads),
+        n_commands,
     )
     params = None
     errors, residuals = [], []
@@ -393,13 +466,19 @@ def learn(
         val = run_motion(validation, params, setup, n_d=n_d, robot_factory=robot_factory)
         e = tracking_errors(val, margin_steps)
         e["train_joint_rms_rad"] = train
+        e["command_noise_gain"] = (
+            command_noise_gain(params, coupling) if params is not None else np.ones(NUM_JOINTS)
+        )
+        e["command_poles"] = params.command_poles() if params is not None else np.zeros(NUM_JOINTS)
         errors.append(e)
         if verbose:
             label = "feedback only" if p == 0 else f"after pass {p}"
             print(
                 f"{label:>14}: excitations joint rms {1e3 * train:.4f} mrad | validation joint "
                 f"mean {1e3 * e['joint_mean_rad']:.4f} max {1e3 * e['joint_max_rad']:.4f} mrad, "
-                f"tcp mean {1e3 * e['tcp_mean_m']:.4f} max {1e3 * e['tcp_max_m']:.4f} mm",
+                f"tcp mean {1e3 * e['tcp_mean_m']:.4f} max {1e3 * e['tcp_max_m']:.4f} mm | "
+                f"command noise gain max {np.max(e['command_noise_gain']):.2f}, "
+                f"|poles| max {np.max(e['command_poles']):.3f}",
                 flush=True,
             )
         if p == passes:
@@ -407,13 +486,27 @@ def learn(
         if params is None:
             # First pass: the inverse model from the feedback-only response.
             params, rms = fit_inverse_model(
-                [r.q_c for r in records], [r.q_a for r in records], structure, coupling, ridge
+                [r.q_c for r in records], [r.q_a for r in records], structure, coupling, reg
             )
             residuals.append(rms)
         else:
             params = refine_parameters(
-                [r.q_d for r in records], [r.q_a for r in records], params, coupling, ridge
+                [r.q_d for r in records], [r.q_a for r in records], params, coupling, reg
             )
+    plant_gain = horizon_noise_gain(
+        params, validation, noise_rad, setup, n_d, robot_factory=robot_factory
+    )
+    if verbose:
+        print(
+            "horizon noise gain on the plant (validation, white "
+            f"{1e3 * noise_rad:.2f} mrad): joints "
+            + " ".join(f"{g:.2f}" for g in plant_gain["joint"])
+            + f", tcp {plant_gain['tcp_m_per_rad']:.2f} mm/mrad; command "
+            + " ".join(f"{g:.2f}" for g in errors[-1]["command_noise_gain"])
+            + "; |command poles| "
+            + " ".join(f"{x:.3f}" for x in errors[-1]["command_poles"]),
+            flush=True,
+        )
     params.info = {
         "learned": time.strftime("%Y-%m-%d %H:%M:%S"),
         "passes": passes,
@@ -425,8 +518,17 @@ def learn(
         "validation_joint_mean_rad": [e["joint_mean_rad"] for e in errors],
         "validation_tcp_mean_m": [e["tcp_mean_m"] for e in errors],
         "excitation_joint_rms_rad": [e["train_joint_rms_rad"] for e in errors],
+        "regularization": reg.to_dict(),
+        "command_noise_gain": [float(x) for x in errors[-1]["command_noise_gain"]],
+        "command_noise_gain_max_per_pass": [float(np.max(e["command_noise_gain"])) for e in errors],
+        "command_poles_abs": [float(x) for x in errors[-1]["command_poles"]],
+        "plant_noise_gain_joint": [float(x) for x in plant_gain["joint"]],
+        "plant_noise_gain_tcp_m_per_rad": plant_gain["tcp_m_per_rad"],
+        "noise_gain_noise_rad": noise_rad,
     }
-    return LearningResult(params=params, errors=errors, residuals_rad=residuals)
+    return LearningResult(
+        params=params, errors=errors, residuals_rad=residuals, plant_noise_gain=plant_gain
+    )
 
 
 def plot_errors(result: LearningResult, path: Path) -> Path:
@@ -436,13 +538,27 @@ def plot_errors(result: LearningResult, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     x = np.arange(len(result.errors))
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.5))
     ax[0].semilogy(x, [1e3 * e["joint_mean_rad"] for e in result.errors], "o-", label="mean")
     ax[0].semilogy(x, [1e3 * e["joint_max_rad"] for e in result.errors], "s--", label="max")
     ax[0].set_ylabel("joint error |q_a - q_d| (mrad)")
     ax[1].semilogy(x, [1e3 * e["tcp_mean_m"] for e in result.errors], "o-", label="mean")
     ax[1].semilogy(x, [1e3 * e["tcp_max_m"] for e in result.errors], "s--", label="max")
     ax[1].set_ylabel("tcp error (mm)")
+    ax[2].semilogy(
+        x, [np.max(e["command_noise_gain"]) for e in result.errors], "o-", label="max joint"
+    )
+    ax[2].semilogy(
+        x, [np.mean(e["command_noise_gain"]) for e in result.errors], "s--", label="mean joint"
+    )
+    ax[2].set_ylabel("command noise gain RMS(q_c) / sigma")
+    if result.plant_noise_gain:
+        ax[2].set_title(
+            "plant: "
+            + " ".join(f"{g:.2f}" for g in result.plant_noise_gain["joint"])
+            + f" ({result.plant_noise_gain['tcp_m_per_rad']:.2f} mm/mrad)",
+            fontsize=8,
+        )
     for a in ax:
         a.set_xlabel("learning pass (0 = feedback only)")
         a.set_xticks(x)
@@ -481,13 +597,46 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--plot", type=Path, default=None, help="PNG (default: beside output)")
     parser.add_argument("--passes", type=int, default=3)
     parser.add_argument("--n-d", type=int, default=20)
-    parser.add_argument("--n-past", type=int, default=6)
-    parser.add_argument("--n-commands", type=int, default=2, help="past-command (ARX) terms")
+    parser.add_argument("--n-past", type=int, default=DEFAULT_N_PAST)
+    parser.add_argument(
+        "--n-future", type=int, default=None, help="future taps of the law (default: n_d)"
+    )
+    parser.add_argument(
+        "--n-commands", type=int, default=DEFAULT_N_COMMANDS, help="past-command (ARX) terms"
+    )
     parser.add_argument("--multisines", type=int, default=3)
     parser.add_argument("--duration", type=float, default=8.0, help="per multisine (s)")
     parser.add_argument("--payload-kg", type=float, default=0.0)
     parser.add_argument("--no-coupling", action="store_true")
+    defaults = DEFAULT_REGULARIZATION
+    parser.add_argument(
+        "--ridge", type=float, default=defaults.ridge, help="relative Tikhonov weight"
+    )
+    parser.add_argument(
+        "--smoothness",
+        type=float,
+        default=defaults.smoothness,
+        help="relative weight on the future taps' second differences",
+    )
+    parser.add_argument(
+        "--horizon-noise",
+        type=float,
+        default=defaults.horizon_noise_rad,
+        help="errors in variables: white noise on the horizon assumed by the fit (rad)",
+    )
+    parser.add_argument(
+        "--horizon-noise-growth",
+        type=float,
+        default=defaults.horizon_noise_growth,
+        help="growth of the assumed noise towards the horizon's end: 1 + g (i / n_d)^4",
+    )
     args = parser.parse_args(argv)
+    reg = Regularization(
+        args.ridge,
+        args.smoothness,
+        args.horizon_noise,
+        args.horizon_noise_growth,
+    )
 
     setup = RobotSetup(payload_kg=args.payload_kg)
     T = setup.rates.interface_period_s
@@ -503,7 +652,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         n_d=args.n_d,
         n_past=args.n_past,
         n_commands=args.n_commands,
+        n_future=args.n_future,
         coupling=not args.no_coupling,
+        regularization=reg,
     )
     path = result.params.save(args.output)
     plot = plot_errors(result, args.plot or path.with_suffix(".png"))

@@ -391,6 +391,43 @@ def filter_sequence(
     return q_d + u[m:]
 
 
+def command_noise_gain(
+    params: FeedforwardParameters,
+    coupling: bool = True,
+    steps: int = 4000,
+    seed: int = 0,
+    sigma_rad: float = 1.0e-4,
+    growth: float = 0.0,
+) -> np.ndarray:
+    """Per joint, RMS(q_c - q_d) / sigma when every entry of every predicted horizon
+    carries fresh white noise of size sigma (times `noise_profile(params, growth)` at
+    lead i: 0 = the same everywhere) (the arm at rest, as the LeafSystem runs the
+    law: the past from earlier horizons' first rows, the past commands its own). The
+    command's noise gain: the inverse model's high-frequency gain times the past-command
+    recursion's 1 / (1 - sum a). Deterministic for a given seed; infinite (inf) if the
+    recursion is unstable."""
+    if np.any(params.command_poles() >= 1.0):
+        return np.full(NUM_JOINTS, np.inf)
+    rng = np.random.default_rng(seed)
+    theta = params.theta(coupling)
+    p, m, nf = params.n_past, params.n_commands, params.n_future
+    past = np.zeros((p, NUM_JOINTS))
+    offsets = np.zeros((m, NUM_JOINTS))
+    dev = np.zeros((steps, NUM_JOINTS))
+    size = sigma_rad * noise_profile(params, growth)[p:, None]
+    for k in range(steps):
+        horizon = size * rng.standard_normal((nf + 1, NUM_JOINTS))
+        window = np.vstack([past, horizon])
+        q_c = feedforward_command(window, theta, params, coupling, offsets if m else None)
+        dev[k] = q_c
+        if p:
+            past = np.vstack([past[1:], horizon[:1]])
+        if m:
+            offsets = np.vstack([q_c - horizon[0], offsets[:-1]])
+    dev = dev[steps // 10 :]
+    return np.sqrt(np.mean(dev**2, axis=0)) / sigma_rad
+
+
 # ---------------------------------------------------------------------------------------
 # Learning (pure): the inverse model, batch least squares and recursive least squares
 
@@ -414,13 +451,104 @@ def inverse_model_regression(
     return regressors(windows, params, coupling, past), u[start:stop]
 
 
-def _ridge_solve(A, b, theta0, ridge):
+@dataclass
+class Regularization:
+    """How the least-squares fits of the law are conditioned (recorded in the parameter
+    file's info). The plain inverse model amplifies noise of the predicted horizon: its
+    future taps alternate in sign and the past-command terms multiply them by
+    1 / (1 - sum a). Penalties added to the normal matrix A of each joint (d = trace(A) / n,
+    M = number of samples):
+
+        ridge      * d * I                  towards the prior (plain Tikhonov)
+        smoothness * d * D^T D              D: second differences of the future taps r
+        M * horizon_noise_rad^2 * Sigma     errors in variables: the regressors' covariance
+                                            under independent noise on every desired
+                                            position the law reads, of size
+                                            horizon_noise_rad * (1 + growth (i / n_f)^4)
+                                            at lead i (0 for the past)
+
+    The last is the expected least-squares cost when the horizon is noisy: the fit is
+    taught that the horizon it will read is noisy, in radians of the joint. A planner's
+    prediction gets worse towards the end of the horizon (extrapolated beyond what the
+    camera sees): `horizon_noise_growth`."""
+
+    ridge: float = 1.0e-7
+    smoothness: float = 0.0
+    horizon_noise_rad: float = 0.0
+    horizon_noise_growth: float = 0.0
+
+    def validate(self) -> None:
+        names = ("ridge", "smoothness", "horizon_noise_rad", "horizon_noise_growth")
+        for name in names:
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"regularization.{name} must be >= 0, got {getattr(self, name)}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def noise_profile(params: FeedforwardParameters, growth: float = 0.0) -> np.ndarray:
+    """Relative noise size of the window's samples q(k - n_past) .. q(k + n_future):
+    1 up to q(k), 1 + growth (i / n_future)^4 at lead i."""
+    lead = np.arange(-params.n_past, params.n_future + 1)
+    return 1.0 + growth * (np.maximum(lead, 0) / params.n_future) ** 4
+
+
+def noise_covariance(
+    params: FeedforwardParameters, coupling: bool, growth: float = 0.0
+) -> np.ndarray:
+    """Per joint (6, n, n): the covariance of the law's regressors when every desired
+    position of the window carries independent noise of size `noise_profile` (the past
+    commands excluded). Own future / past differences q(k+i) - q(k) share the noise of
+    q(k): diag(sigma_i^2) + 1 1^T; the other joints' accelerations Δ²q carry
+    sigma_(l-1)^2 + 4 sigma_l^2 + sigma_(l+1)^2 (windows of different leads assumed
+    disjoint); the speed products are second order and left out."""
+    n = params.n_theta if coupling and params.has_coupling else params.n_own
+    sig2 = noise_profile(params, growth) ** 2
+    p = params.n_past
+    own_var = np.r_[sig2[p + 1 :], sig2[p - 1 :: -1] if p else []]
+    m = params.n_future + params.n_past
+    S = np.zeros((NUM_JOINTS, n, n))
+    S[:, :m, :m] = np.diag(own_var) + sig2[p]
+    if n > params.n_own and params.coupling_leads:
+        acc = [
+            sig2[p + ld - 1] + 4 * sig2[p + ld] + sig2[p + ld + 1] for ld in params.coupling_leads
+        ]
+        var = np.tile(acc, NUM_JOINTS - 1)
+        idx = params.n_own + np.arange(len(var))
+        S[:, idx, idx] = var
+    return S
+
+
+def smoothness_matrix(params: FeedforwardParameters, n: int) -> np.ndarray:
+    """D^T D (n, n) for the second differences of the future taps r_1 .. r_n_future."""
+    nf = params.n_future
+    P = np.zeros((n, n))
+    if nf >= 3:
+        D = np.zeros((nf - 2, nf))
+        for i in range(nf - 2):
+            D[i, i : i + 3] = (1.0, -2.0, 1.0)
+        P[:nf, :nf] = D.T @ D
+    return P
+
+
+def _regularized_solve(A, b, theta0, reg: Regularization, params, coupling, count):
     n = A.shape[-1]
     theta = np.zeros((NUM_JOINTS, n))
+    smooth = reg.smoothness * smoothness_matrix(params, n)
+    noise = noise_covariance(params, coupling, reg.horizon_noise_growth)[:, :n, :n]
+    noise *= count * reg.horizon_noise_rad**2
     for j in range(NUM_JOINTS):
-        mu = ridge * max(np.trace(A[j]) / n, 1e-300)
-        theta[j] = np.linalg.solve(A[j] + mu * np.eye(n), b[j] + mu * theta0[j])
+        d = max(np.trace(A[j]) / n, 1e-300)
+        M = A[j] + reg.ridge * d * np.eye(n) + d * smooth + noise[j]
+        theta[j] = np.linalg.solve(M, b[j] + reg.ridge * d * theta0[j])
     return theta
+
+
+def _as_regularization(ridge: "float | Regularization") -> Regularization:
+    reg = ridge if isinstance(ridge, Regularization) else Regularization(ridge=float(ridge))
+    reg.validate()
+    return reg
 
 
 def fit_inverse_model(
@@ -428,14 +556,15 @@ def fit_inverse_model(
     q_a: list[np.ndarray] | np.ndarray,
     structure: FeedforwardParameters,
     coupling: bool = True,
-    ridge: float = 1e-7,
+    ridge: "float | Regularization" = 1e-7,
     prior: FeedforwardParameters | None = None,
 ) -> tuple[FeedforwardParameters, np.ndarray]:
     """Identify the law from recorded runs (ref. [9]) by least squares on the inverse-model
     regression (`inverse_model_regression`), per run q_c and q_a (K, 6) at the interface
-    instants. Ridge regularisation (relative to the mean diagonal of the normal matrix)
-    pulls towards `prior` (default: zero). Returns the parameters and the RMS residual per
+    instants. `ridge`: a Regularization, or the relative ridge alone; the ridge pulls
+    towards `prior` (default: zero). Returns the parameters and the RMS residual per
     joint (rad)."""
+    reg = _as_regularization(ridge)
     if isinstance(q_c, np.ndarray) and q_c.ndim == 2:
         q_c, q_a = [q_c], [q_a]
     n = structure.n_theta if coupling else structure.n_own
@@ -452,7 +581,7 @@ def fit_inverse_model(
     if count == 0:
         raise ValueError("fit_inverse_model: no complete window in the data")
     theta0 = np.zeros((NUM_JOINTS, n)) if prior is None else prior.theta(coupling)[:, :n]
-    theta = _ridge_solve(A, b, theta0, ridge)
+    theta = _regularized_solve(A, b, theta0, reg, structure, coupling, count)
     sse = yy - 2 * np.einsum("jn,jn->j", theta, b) + np.einsum("jn,jno,jo->j", theta, A, theta)
     return structure.with_theta(theta), np.sqrt(np.maximum(sse, 0.0) / count)
 
@@ -462,7 +591,7 @@ def refine_parameters(
     q_a: list[np.ndarray],
     params: FeedforwardParameters,
     coupling: bool = True,
-    ridge: float = 1e-7,
+    ridge: "float | Regularization" = 1e-7,
     gain: float = 1.0,
 ) -> FeedforwardParameters:
     """One learning pass from the tracking error (iterative learning, ref. [9]).
@@ -471,8 +600,11 @@ def refine_parameters(
     model (its linear part) turns the error into the command correction that would have
     removed it, dq_c = filter(e); the new parameters are the least-squares fit of the law,
     on the regressors of q_d (the desired motion, as in operation), to the corrected
-    commands q_c* = filter(q_d) + gain dq_c, regularised towards the current parameters.
+    commands q_c* = filter(q_d) + gain dq_c; the ridge pulls towards the current
+    parameters, the smoothness and noise penalties (Regularization) towards zero.
     """
+    reg = _as_regularization(ridge)
+    count = 0
     n = params.n_theta if coupling else params.n_own
     A = np.zeros((NUM_JOINTS, n, n))
     b = np.zeros((NUM_JOINTS, n))
@@ -488,7 +620,9 @@ def refine_parameters(
         phi = regressors(windows, params, coupling, past)
         A += np.einsum("kjn,kjo->jno", phi, phi)
         b += np.einsum("kjn,kj->jn", phi, u)
-    return params.with_theta(_ridge_solve(A, b, params.theta(coupling)[:, :n], ridge))
+        count += len(u)
+    theta0 = params.theta(coupling)[:, :n]
+    return params.with_theta(_regularized_solve(A, b, theta0, reg, params, coupling, count))
 
 
 def adaptation_sample(

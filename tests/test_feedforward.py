@@ -12,10 +12,14 @@ from diagrams import learn_feedforward as lf
 from systems.feedforward import (
     FeedforwardConfig,
     FeedforwardParameters,
+    Regularization,
+    command_noise_gain,
     feedforward_command,
     filter_sequence,
     fit_inverse_model,
     load_feedforward_parameters,
+    noise_covariance,
+    noise_profile,
     regressors,
     rls_update,
 )
@@ -157,6 +161,63 @@ def test_fit_recovers_an_exact_inverse():
     assert np.max(np.abs(u_fit - u_true)) < 1e-3 * np.max(np.abs(u_true))
 
 
+def test_regularization_validate_names_the_field():
+    Regularization(ridge=1e-7, smoothness=1e-3, horizon_noise_rad=1e-5).validate()
+    with pytest.raises(ValueError, match=r"regularization\.horizon_noise_rad"):
+        Regularization(horizon_noise_rad=-1e-5).validate()
+    with pytest.raises(ValueError, match=r"regularization\.smoothness"):
+        fit_inverse_model(
+            np.zeros((50, NUM_JOINTS)),
+            np.zeros((50, NUM_JOINTS)),
+            _structure(),
+            ridge=Regularization(smoothness=-1.0),
+        )
+
+
+@pytest.mark.parametrize("growth", [0.0, 24.0])
+def test_noise_covariance_is_the_regressors_covariance_under_noise(growth):
+    """Monte Carlo: the regressors of noisy windows (noise of size noise_profile per
+    sample) minus the clean ones have the covariance noise_covariance (own and
+    acceleration parts), within sampling error."""
+    rng = np.random.default_rng(7)
+    p = _structure(n_past=3, coupling_leads=[2, 6], product_leads=[])
+    N = 20000
+    size = noise_profile(p, growth)[None, :, None]
+    noise = size * rng.standard_normal((N, p.window, NUM_JOINTS))
+    dphi = regressors(noise, p, coupling=True)  # linear: regressors of the noise alone
+    empirical = np.einsum("mjn,mjo->jno", dphi, dphi) / N
+    S = noise_covariance(p, coupling=True, growth=growth)
+    scale = np.sqrt(np.einsum("jnn->jn", S))
+    rel = (empirical - S) / (scale[:, :, None] * scale[:, None, :])
+    assert np.max(np.abs(rel)) < 0.05, np.max(np.abs(rel))
+    assert S[0, p.n_future - 1, p.n_future - 1] == pytest.approx(size[0, -1, 0] ** 2 + 1.0)
+
+
+def test_errors_in_variables_lowers_the_noise_gain_of_a_fitted_inverse():
+    """The inverse of a lag + dead time fitted from clean data, with and without the
+    errors-in-variables penalty: on fresh white horizon noise the penalised filter's
+    command deviates less (pure command_noise_gain), its past-command recursion is
+    stable, and on a clean motion it commands nearly the same."""
+    rng = np.random.default_rng(3)
+    p = _structure(n_past=4, n_commands=2, coupling_leads=[], product_leads=[])
+    q_a = lf.multisine_motion(Q0, 8.0, T, seed=21)
+    # q_c = q_a + tau dq_a/dt one step later, plus a little measurement noise.
+    lead = np.vstack([q_a[1:], q_a[-1:]])
+    q_c = lead + 6.0 * (lead - q_a) + 1e-6 * rng.standard_normal(q_a.shape)
+    plain, _ = fit_inverse_model(q_c, q_a, p, coupling=False, ridge=1e-9)
+    eiv, _ = fit_inverse_model(
+        q_c, q_a, p, coupling=False, ridge=Regularization(1e-9, horizon_noise_rad=3e-5)
+    )
+    g_plain, g_eiv = command_noise_gain(plain, False), command_noise_gain(eiv, False)
+    print("command noise gain plain", g_plain.round(2), "eiv", g_eiv.round(2))
+    assert np.all(eiv.command_poles() < 1.0)
+    assert np.all(g_eiv < 0.7 * g_plain)
+    other = lf.multisine_motion(Q0, 4.0, T, seed=22)
+    u_plain = filter_sequence(other, plain, False) - other
+    u_eiv = filter_sequence(other, eiv, False) - other
+    assert np.sqrt(np.mean((u_eiv - u_plain) ** 2)) < 0.05 * np.sqrt(np.mean(u_plain**2))
+
+
 def test_rls_converges_to_batch_solution():
     rng = np.random.default_rng(4)
     n = 5
@@ -250,12 +311,44 @@ def test_default_parameter_file_was_learned_against_the_default_controller(defau
 
 def test_kr6_reference_circle_feedforward_vs_feedback(default_params):
     """The circle at 0.7 m/s (ReferencePath default): feedforward at least 5x better than
-    feedback only in joint and tcp error; mean tcp error below 0.1 mm."""
+    feedback only in joint and tcp error; mean tcp error below 0.04 mm."""
     fb, ff = _compare(lf.reference_circle_motion(T), default_params, _constant_speed_interval())
     assert fb["joint_mean_rad"] > 5 * ff["joint_mean_rad"], STALE
     assert fb["tcp_mean_m"] > 5 * ff["tcp_mean_m"], STALE
-    assert ff["tcp_mean_m"] < 0.1e-3, STALE
+    assert ff["tcp_mean_m"] < 0.04e-3, STALE
     assert fb["tcp_mean_m"] > 10e-3  # the lag of the industrial controller is real
+
+
+def test_default_parameter_file_records_its_regularization(default_params):
+    """The file says how it was conditioned (learn-ff's defaults) and its noise gains."""
+    reg = default_params.info.get("regularization")
+    assert reg == lf.DEFAULT_REGULARIZATION.to_dict(), STALE
+    assert default_params.n_past == lf.DEFAULT_N_PAST, STALE
+    assert default_params.n_commands == lf.DEFAULT_N_COMMANDS, STALE
+    assert len(default_params.info["plant_noise_gain_joint"]) == NUM_JOINTS, STALE
+
+
+def test_default_parameter_file_command_noise_gain(default_params):
+    """Fresh white noise on every horizon entry: the command deviates by less than 6x the
+    noise in every joint (the ARX filter learned before: 7.8 in A5), and by less than 2x
+    in the joints but A5 (the wrist, whose inverse is the most aggressive)."""
+    gain = command_noise_gain(default_params)
+    print("command noise gain per joint", gain.round(2))
+    assert np.all(gain < 6.0), gain
+    assert np.all(np.delete(gain, 4) < 2.0), gain
+
+
+def test_kr6_horizon_noise_gain_on_the_plant(default_params):
+    """White noise of 0.1 mrad on every entry of every predicted horizon, on the KR6 along
+    the circle: the arm's deviation from its clean run is below 1.5x the noise in every
+    joint and the tcp's below 1.2 mm per mrad (the ARX filter learned before: 6.6x in
+    A5 and 3.0 mm/mrad: its slow command poles integrated the noise)."""
+    gain = lf.horizon_noise_gain(
+        default_params, lf.reference_circle_motion(T), 1e-4, interval=_constant_speed_interval()
+    )
+    print("plant noise gain per joint", gain["joint"].round(2), "tcp", gain["tcp_m_per_rad"])
+    assert np.all(gain["joint"] < 1.5), gain
+    assert gain["tcp_m_per_rad"] < 1.2, gain
 
 
 def test_kr6_lateral_corrections_feedforward_vs_feedback(default_params):
