@@ -496,9 +496,8 @@ def test_geometric_error_model_matches_the_rendered_edges(kind, supersample):
 
 def test_closed_loop_geometric_and_rendered_errors_agree():
     """tube_two_lines, predictive + feedforward, seed 0: the geometric sensor's path errors
-    are those of the rendered loop (2x sampling) within a factor 2 (over seeds 0-4 the
-    rendered vertical mean itself spans 0.34 to 0.55 mm: one seed's ratio cannot be held
-    much tighter)."""
+    are those of the rendered loop within a factor 2 (over seeds 0-4 the rendered vertical
+    mean itself spans 0.26 to 0.36 mm: one seed's ratio cannot be held much tighter)."""
     from diagrams.experiment import run
     from diagrams.scenario import load_scenario
 

@@ -32,8 +32,3 @@ vision:
   poly_max_degree: 4
   rows_per_line: 9
   min_points: 6
-# Rendered at 2x and averaged down, like a real pixel's area: the point-sampling rasterizer's
-# aliasing (0.13 px per edge point at 1x, 0.06 px at 2x; tests/test_geometric_sensor.py)
-# is what dominates a height read 12x from the edges. It costs about 3x the render time.
-camera:
-  supersample: 2
