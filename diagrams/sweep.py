@@ -64,7 +64,7 @@ DEFAULT_RUNNER = "diagrams.experiment:run_from_params"
 # A worker process is replaced after this many runs at most ...
 DEFAULT_RECYCLE_EVERY = 20
 # ... and before its resident memory would exceed (1 + this) x its RSS after run 1.
-DEFAULT_MAX_RSS_GROWTH = 0.05
+DEFAULT_MAX_RSS_GROWTH = 0.08
 
 # yaml_load_typed reads dataclass field types as written: no `from __future__ import
 # annotations` in this module, and typing.Union/Optional rather than `X | Y`.

@@ -2,7 +2,7 @@
 
 Drake's Python LeafSystems are not freed when a diagram is rebuilt in a loop, so a
 worker that keeps running builds grows. The sweep runner replaces its worker process
-before its memory would grow by more than 5 % (and after 20 runs at most); this test
+before its memory would grow by more than 8 % (and after 20 runs at most); this test
 runs the same 100 runs through the runner with recycling off (to show the leak) and
 with the runner's defaults (flat).
 """
