@@ -42,19 +42,23 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from systems import kinematics
-from systems.interfaces import NUM_JOINTS, ImmutableValue, LineMeasurement, empty_measurement
-from systems.planner_math import (
+from systems.correction_horizon import (
     CorrectionPolynomials,
-    CorrectionResult,
-    SolverOptions,
     fit_correction_polynomials,
     fuse_corrections,
     horizon_sample_indices,
+)
+from systems.interfaces import NUM_JOINTS, ImmutableValue, LineMeasurement, empty_measurement
+from systems.nominal_lines import (
     oblique_nominal_lines,
     oblique_nominal_lines_batch,
-    relative_poses,
     silhouette_nominal_lines,
     silhouette_nominal_lines_batch,
+)
+from systems.planner_math import (
+    CorrectionResult,
+    SolverOptions,
+    relative_poses,
     solve_one_line,
     solve_one_line_batch,
     solve_two_lines,
@@ -95,7 +99,7 @@ class PlannerConfig:
     # With oblique_cut, for a tube's boundary lines: take the nominal lines as the tube's
     # silhouette generators along the line's lateral AND vertical slope, seen from the
     # camera of each solve, for the axis at its estimated place (another extension, see
-    # planner_math.silhouette_nominal_lines; needs the guide's height too). False: only
+    # nominal_lines.silhouette_nominal_lines; needs the guide's height too). False: only
     # the lateral widening sqrt(1 + slope²) of oblique_nominal_lines.
     silhouette_cut: bool = True
     # Weight of the newest image in the corrections of the instants the previous good

@@ -21,9 +21,61 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RigidTransform
 
-from systems.interfaces import NUM_JOINTS
+from systems.interfaces import NUM_JOINTS, LinePolynomial
 from systems.path_planner import IkFunction, _HorizonPlanner
-from systems.planner_math import accel_limited_step, pd_servo_error, pd_update
+from systems.planner_math import pose_matrix
+
+
+@dataclass(frozen=True)
+class PdErrorResult:
+    """Eq. (15) at the image centre row: ``e_x`` (m), NaN unless ``ok``."""
+
+    ok: bool
+    e_x: float
+    reason: str = ""
+
+
+def pd_servo_error(
+    X_TC, poly: LinePolynomial, x_n: float, z_n: float, eta_center: float = 0.0, margin=0.0
+) -> PdErrorResult:
+    """The lateral control error of classical visual servoing, eq. (15).
+
+    The line's point in the image centre row ``eta_center`` is intersected with the
+    plane z_T = z_n using the constant tcp-to-camera transform X_TC (paper's aT_c); the
+    error is its x minus the nominal x_n. No camera pose, no prediction.
+    """
+    T = pose_matrix(X_TC)
+    if not poly.covers(eta_center, margin):
+        return PdErrorResult(False, float("nan"), "line does not reach the centre row")
+    xi = float(poly.xi(eta_center))
+    num = T[0, 0] * xi + T[0, 1] * eta_center + T[0, 2]
+    den = T[2, 0] * xi + T[2, 1] * eta_center + T[2, 2]
+    depth = (z_n - T[2, 3]) / den if abs(den) > 1e-12 else -1.0
+    if not depth > 0:
+        return PdErrorResult(False, float("nan"), "the ray does not reach the plane z = z_n")
+    return PdErrorResult(True, float((z_n - T[2, 3]) * num / den + (T[0, 3] - x_n)))
+
+
+def pd_update(x_prev: float, e: float, e_prev: float, kp: float, kd: float) -> float:
+    """Eq. (14): x_cx(k) = x_cx(k-1) + K_P e(k) + K_D (e(k) - e(k-1))."""
+    return x_prev + kp * e + kd * (e - e_prev)
+
+
+def accel_limited_step(
+    x: float, v: float, target: float, dt: float, a_max: float, v_max: float
+) -> tuple[float, float]:
+    """One step of a second-order follower of ``target`` with |a| <= a_max, |v| <= v_max.
+
+    The speed aims at the discrete braking curve (the fastest speed from which the
+    target can still be reached at rest with steps of a_max·dt), never at more than
+    reaching the target this step, then changes by at most a_max·dt.
+    """
+    e = target - x
+    a_dt = a_max * dt
+    v_brake = a_dt * (np.sqrt(0.25 + 2.0 * abs(e) / (a_dt * dt)) - 0.5)
+    v_goal = np.sign(e) * min(v_brake, abs(e) / dt, v_max)
+    v_new = v + float(np.clip(v_goal - v, -a_max * dt, a_max * dt))
+    return x + v_new * dt, v_new
 
 
 @dataclass

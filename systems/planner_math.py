@@ -1,4 +1,4 @@
-"""The path planner's equations as pure numpy functions (paper §4 eq. (5)-(13), §5 eq. (14)-(15)).
+"""The path planner's equations as pure numpy functions (paper §4, eq. (5)-(13)).
 
 Notation (DESIGN.md §3): ``X_RC`` is the camera pose in the reference tcp frame of one
 time step (paper's rT_c, its matrix elements T[i, j] are rT_cij); ``p_RN`` the nominal
@@ -10,15 +10,14 @@ tcp pose in the reference frame, eq. (3).
 
 from __future__ import annotations
 
-import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
 from pydrake.math import RigidTransform
 
-from systems.interfaces import ImmutableValue, LinePolynomial
+from systems.interfaces import LinePolynomial
 
 
 class SolveFailure(StrEnum):
@@ -75,7 +74,7 @@ class CorrectionResult:
         return np.array([self.x_d, self.z_d])
 
 
-def _matrix(X_RC) -> np.ndarray:
+def pose_matrix(X_RC) -> np.ndarray:
     if isinstance(X_RC, RigidTransform):
         return X_RC.GetAsMatrix4()
     T = np.asarray(X_RC, dtype=float)
@@ -180,7 +179,7 @@ def solve_two_lines(
     x_d from (10) and z_d from (12).
     """
     opts = options or SolverOptions()
-    T = _matrix(X_RC)
+    T = pose_matrix(X_RC)
     R, t = T[:3, :3], T[:3, 3]
     n0, n1 = _point3(p_RN0), _point3(p_RN1)
     s0, s1 = nominal_start(T, n0), nominal_start(T, n1)
@@ -223,7 +222,7 @@ def solve_one_line(
     Unknowns u = (xi, eta, z); equations (5), (8) and (12) with z_d = 0; x_d from (10).
     """
     opts = options or SolverOptions()
-    T = _matrix(X_RC)
+    T = pose_matrix(X_RC)
     R, t = T[:3, :3], T[:3, 3]
     n = _point3(p_RN)
 
@@ -319,9 +318,9 @@ def _nominal_start_batch(R: np.ndarray, t: np.ndarray, p_RN: np.ndarray):
     return p_CN[:, 0] / safe, p_CN[:, 1] / safe, z
 
 
-def _horner_columns(polys) -> np.ndarray:
+def horner_columns(polys) -> np.ndarray:
     """Columns [xi of each line, dxi/deta of each line] of the lines' polynomials (leading
-    zeros to a common length): `_horner_eval` at (eta, eta) gives each line's ``xi`` and
+    zeros to a common length): `horner_eval` at (eta, eta) gives each line's ``xi`` and
     ``dxi_deta`` at once, with np.polyval's order of operations."""
     pairs = [p._scalar_coefficients for p in polys]
     cs = [c for c, _ in pairs] + [d if d else (0.0,) for _, d in pairs]
@@ -329,7 +328,7 @@ def _horner_columns(polys) -> np.ndarray:
     return np.array([(0.0,) * (m - len(c)) + c for c in cs]).T
 
 
-def _horner_eval(columns: np.ndarray, x: np.ndarray) -> np.ndarray:
+def horner_eval(columns: np.ndarray, x: np.ndarray) -> np.ndarray:
     """x (N, lines) -> each column's polynomial at its line's x, as np.polyval computes it."""
     y = np.zeros_like(x)
     for c in columns:
@@ -508,7 +507,7 @@ def solve_two_lines_batch(
     z = p_CN[:, :, 2]
     safe = np.where(np.abs(z) < 1e-12, 1e-12, z)
     U0 = np.concatenate([p_CN[:, :, 0] / safe, p_CN[:, :, 1] / safe, z], axis=1)
-    f = _horner_columns((poly0, poly1))
+    f = horner_columns((poly0, poly1))
     J0 = np.zeros((n, 6, 6))
     J0[:, 0, 0] = J0[:, 1, 1] = 1.0
     constants = _RowConstants(
@@ -528,7 +527,7 @@ def solve_two_lines_batch(
         d = xi[:, :, None] * R0 + eta[:, :, None] * R1 + R2
         p = d * z[:, :, None]
         e = p[:, :, ::2] - nominal_xz
-        fv = _horner_eval(f, np.concatenate([eta, eta], axis=1))  # f_l(eta_l), f_l'(eta_l)
+        fv = horner_eval(f, np.concatenate([eta, eta], axis=1))  # f_l(eta_l), f_l'(eta_l)
         r = np.empty((len(rows), 6))
         r[:, 0:2] = xi - fv[:, 0:2]  # (5)
         r[:, 2:4] = p[:, :, 1] + t_y  # (8)
@@ -562,7 +561,7 @@ def solve_one_line_batch(
     n = len(T)
     R, t = T[:, :3, :3], T[:, :3, 3]
     p_RN = _points3(p_RN, n)
-    f = _horner_columns((poly,))
+    f = horner_columns((poly,))
     R0, R1, R2 = R[:, :, 0], R[:, :, 1], R[:, :, 2]
     J_R = R[:, 1:3, 0:2]
     J0 = np.zeros((n, 3, 3))
@@ -573,7 +572,7 @@ def solve_one_line_batch(
         R0, R1, R2, t_y, t_z, z_n, J_R, J0 = constants.of(rows)
         xi, eta, z = U[:, 0:1], U[:, 1:2], U[:, 2:3]
         d = xi * R0 + eta * R1 + R2
-        fv = _horner_eval(f, np.concatenate([eta, eta], axis=1))  # f(eta), f'(eta)
+        fv = horner_eval(f, np.concatenate([eta, eta], axis=1))  # f(eta), f'(eta)
         r = np.empty((len(rows), 3))
         r[:, 0] = xi[:, 0] - fv[:, 0]  # (5)
         r[:, 1] = d[:, 1] * z[:, 0] + t_y  # (8)
@@ -605,283 +604,3 @@ def solve_one_line_batch(
         out.failures,
         out.details,
     )
-
-
-@dataclass(frozen=True)
-class PdErrorResult:
-    """Eq. (15) at the image centre row: ``e_x`` (m), NaN unless ``ok``."""
-
-    ok: bool
-    e_x: float
-    reason: str = ""
-
-
-def pd_servo_error(
-    X_TC, poly: LinePolynomial, x_n: float, z_n: float, eta_center: float = 0.0, margin=0.0
-) -> PdErrorResult:
-    """The lateral control error of classical visual servoing, eq. (15).
-
-    The line's point in the image centre row ``eta_center`` is intersected with the
-    plane z_T = z_n using the constant tcp-to-camera transform X_TC (paper's aT_c); the
-    error is its x minus the nominal x_n. No camera pose, no prediction.
-    """
-    T = _matrix(X_TC)
-    if not poly.covers(eta_center, margin):
-        return PdErrorResult(False, float("nan"), "line does not reach the centre row")
-    xi = float(poly.xi(eta_center))
-    num = T[0, 0] * xi + T[0, 1] * eta_center + T[0, 2]
-    den = T[2, 0] * xi + T[2, 1] * eta_center + T[2, 2]
-    depth = (z_n - T[2, 3]) / den if abs(den) > 1e-12 else -1.0
-    if not depth > 0:
-        return PdErrorResult(False, float("nan"), "the ray does not reach the plane z = z_n")
-    return PdErrorResult(True, float((z_n - T[2, 3]) * num / den + (T[0, 3] - x_n)))
-
-
-def pd_update(x_prev: float, e: float, e_prev: float, kp: float, kd: float) -> float:
-    """Eq. (14): x_cx(k) = x_cx(k-1) + K_P e(k) + K_D (e(k) - e(k-1))."""
-    return x_prev + kp * e + kd * (e - e_prev)
-
-
-def accel_limited_step(
-    x: float, v: float, target: float, dt: float, a_max: float, v_max: float
-) -> tuple[float, float]:
-    """One step of a second-order follower of ``target`` with |a| <= a_max, |v| <= v_max.
-
-    The speed aims at the discrete braking curve (the fastest speed from which the
-    target can still be reached at rest with steps of a_max·dt), never at more than
-    reaching the target this step, then changes by at most a_max·dt.
-    """
-    e = target - x
-    a_dt = a_max * dt
-    v_brake = a_dt * (np.sqrt(0.25 + 2.0 * abs(e) / (a_dt * dt)) - 0.5)
-    v_goal = np.sign(e) * min(v_brake, abs(e) / dt, v_max)
-    v_new = v + float(np.clip(v_goal - v, -a_max * dt, a_max * dt))
-    return x + v_new * dt, v_new
-
-
-@dataclass(frozen=True)
-class CorrectionPolynomials(ImmutableValue):
-    """Corrections (x_d, z_d) over time as polynomials, the paper's horizon trick (§4).
-
-    Time enters as tau = (t - t0) / scale. Outside [t_lo, t_hi] (where it was fitted) the
-    polynomial is continued along its end tangent: the line beyond the image is predicted
-    to go on as it leaves it, which is what a predictive interface needs (a held value
-    would tell the feedforward that the correction stops), without the blow-up of a
-    cubic's extrapolation.
-    """
-
-    t0: float
-    scale: float
-    coeffs_x: np.ndarray
-    coeffs_z: np.ndarray
-    t_lo: float
-    t_hi: float
-    residual_max: float = 0.0
-    sample_count: int = field(default=0)
-
-    @functools.cached_property
-    def _columns(self) -> tuple[np.ndarray, np.ndarray]:
-        """The coefficients of x_d and z_d and of their derivatives as columns (leading
-        zeros to a common length; a constant's derivative is 0) for `_horner_eval`."""
-        coeffs = [np.asarray(c, dtype=float) for c in (self.coeffs_x, self.coeffs_z)]
-        derivs = [np.polyder(c) if len(c) > 1 else np.zeros(1) for c in coeffs]
-
-        def columns(cs):
-            m = max(len(c) for c in cs)
-            return np.column_stack([np.concatenate([np.zeros(m - len(c)), c]) for c in cs])
-
-        return columns(coeffs), columns(derivs)
-
-    def _tau(self, times):
-        times = np.atleast_1d(np.asarray(times, dtype=float))
-        clipped = np.clip(times, self.t_lo, self.t_hi)
-        return times, clipped, (clipped - self.t0) / self.scale
-
-    def rates(self, times) -> np.ndarray:
-        """d/dt of (x_d, z_d) at ``times`` (inside the fitted times; the end slope outside)."""
-        _, _, tau = self._tau(times)
-        tau2 = np.repeat(tau[:, None], 2, axis=1)
-        return _horner_eval(self._columns[1], tau2) / self.scale
-
-    def evaluate(self, times) -> np.ndarray:
-        times, clipped, tau = self._tau(times)
-        dtau = (times - clipped) / self.scale
-        tau2 = np.repeat(tau[:, None], 2, axis=1)
-        c, d = self._columns
-        return _horner_eval(c, tau2) + _horner_eval(d, tau2) * dtau[:, None]
-
-
-def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPolynomials:
-    """Least-squares fit of x_d(t) and z_d(t); the degree drops to (samples - 1) if needed."""
-    times = np.asarray(times, dtype=float).reshape(-1)
-    corrections = np.asarray(corrections, dtype=float).reshape(-1, 2)
-    if len(times) == 0 or len(times) != len(corrections):
-        raise ValueError("fit_correction_polynomials needs matching, non-empty samples")
-    if degree < 0:
-        raise ValueError(f"degree must be >= 0, got {degree}")
-    deg = min(degree, len(times) - 1)
-    t0 = float(times[0])
-    scale = float(max(times[-1] - times[0], 1e-9))
-    tau = (times - t0) / scale
-    # Both columns in one least-squares solve (np.polyfit of a 2-D y).
-    c = np.polyfit(tau, corrections, deg) if deg > 0 else corrections.mean(axis=0)[None, :]
-    cx, cz = c[:, 0].copy(), c[:, 1].copy()
-    fitted = _horner_eval(c, np.repeat(tau[:, None], 2, axis=1))
-    return CorrectionPolynomials(
-        t0=t0,
-        scale=scale,
-        coeffs_x=cx,
-        coeffs_z=cz,
-        t_lo=float(times.min()),
-        t_hi=float(times.max()),
-        residual_max=float(np.max(np.abs(fitted - corrections))),
-        sample_count=len(times),
-    )
-
-
-def fuse_corrections(
-    new: CorrectionPolynomials,
-    previous: CorrectionPolynomials,
-    times: np.ndarray,
-    weight: float,
-    degree: int,
-) -> CorrectionPolynomials:
-    """``new`` averaged with ``previous`` over the horizon steps both were fitted on.
-
-    At the steps of ``times`` inside new's fitted times, the corrections are
-    weight · new + (1 - weight) · previous where ``previous`` was fitted too (else new's),
-    then fitted again with ``degree``. weight 1 (or no common step) returns ``new``.
-    """
-    if weight >= 1.0:
-        return new
-    steps = times[(times >= new.t_lo - 1e-9) & (times <= new.t_hi + 1e-9)]
-    both = (steps >= previous.t_lo - 1e-9) & (steps <= previous.t_hi + 1e-9)
-    if not np.any(both):
-        return new
-    values = new.evaluate(steps)
-    values[both] = weight * values[both] + (1.0 - weight) * previous.evaluate(steps[both])
-    return fit_correction_polynomials(steps, values, degree)
-
-
-def oblique_nominal_lines(
-    nominal: list[np.ndarray], guide_x: float, heading_slope: float
-) -> list[np.ndarray]:
-    """Nominal line points where the reference plane cuts the workpiece obliquely.
-
-    The paper neglects rotations between the nominal and the real workpiece (§4). Where
-    the line runs at a slope dx_d/ds to the reference path, the plane y_R = 0 cuts the
-    workpiece obliquely, and the lines' lateral distances from its guide grow by
-    sqrt(1 + slope²): a 35 mm tube at a slope of 0.17 looks 0.5 mm wider, which two-line
-    mode (eq. 11, 13) reads as several millimetres of height.
-    """
-    k = float(np.sqrt(1.0 + heading_slope**2))
-    return [np.array([guide_x + (p[0] - guide_x) * k, 0.0, p[2]]) for p in nominal]
-
-
-def silhouette_nominal_lines(
-    p_RG,
-    radius: float,
-    sides,
-    p_RC,
-    slope_x: float = 0.0,
-    slope_z: float = 0.0,
-    axis_offset=(0.0, 0.0),
-) -> list[np.ndarray]:
-    """Nominal line points of a tube's boundaries for the cut y_R = 0 at the line's slope.
-
-    An extension of the paper's rigid nominal points (§4, eq. 9 and 12), which hold for a
-    tube along y_R seen from the nominal camera. Here the tube's axis runs through the
-    nominal guide point ``p_RG`` along (slope_x, 1, slope_z) (dx_d/ds, dz_d/ds: lateral and
-    vertical slope against the reference path); each boundary is the silhouette generator
-    seen from the camera at ``p_RC`` (the camera pose of the solve, X_RC), the tangency
-    line of a plane through the camera (as systems.workpiece). The view is that of the
-    axis displaced by ``axis_offset`` (x_d, z_d: the estimated correction), the points are
-    those of the undisplaced tube: where its generators cross y_R = 0, so that eq. (11)
-    and (13) give the displacement. ``sides``: +1 for a boundary on the +x_R side of the
-    axis, -1 for the other. With zero slopes and offset and the nominal camera this is the
-    workpiece's nominal silhouette.
-    """
-    p_RG = np.array([float(p_RG[0]), 0.0, float(p_RG[-1])])
-    t = np.array([slope_x, 1.0, slope_z], dtype=float)
-    t /= np.linalg.norm(t)
-    w = np.asarray(p_RC, dtype=float) - (
-        p_RG + np.array([float(axis_offset[0]), 0.0, float(axis_offset[1])])
-    )
-    w -= (w @ t) * t
-    d = float(np.linalg.norm(w))
-    if not d > radius:
-        raise ValueError(f"the camera ({d:.4g} m from the axis) is inside the tube (r {radius})")
-    w_hat = w / d
-    n = np.cross(t, w_hat)
-    rho = radius / d
-    out = []
-    for side in sides:
-        sign = float(np.sign(side)) * (1.0 if n[0] >= 0.0 else -1.0)
-        p = p_RG + radius * (rho * w_hat + sign * np.sqrt(1.0 - rho**2) * n)
-        q = p - (p[1] / t[1]) * t
-        q[1] = 0.0
-        out.append(q)
-    return out
-
-
-def oblique_nominal_lines_batch(nominal, guide_x: float, heading_slopes) -> np.ndarray:
-    """`oblique_nominal_lines` at N slopes: (N, lines, 3); a zero slope keeps the lines as
-    given (the rigid points, as the planner takes them)."""
-    p = np.asarray(nominal, dtype=float).reshape(-1, 3)
-    slopes = np.asarray(heading_slopes, dtype=float).reshape(-1)
-    k = np.sqrt(1.0 + slopes**2)[:, None]
-    out = np.tile(p, (len(slopes), 1, 1))
-    out[:, :, 0] = np.where(
-        slopes[:, None] != 0.0, guide_x + (p[None, :, 0] - guide_x) * k, p[:, 0]
-    )
-    return out
-
-
-def silhouette_nominal_lines_batch(
-    p_RG, radius: float, sides, p_RC, slope_x, slope_z, axis_offset
-) -> np.ndarray:
-    """`silhouette_nominal_lines` for N solves at once: camera positions p_RC (N, 3),
-    slopes (N,), axis offsets (N, 2) -> nominal points (N, sides, 3)."""
-    p_RC = np.asarray(p_RC, dtype=float).reshape(-1, 3)
-    n = len(p_RC)
-    g = np.array([float(p_RG[0]), 0.0, float(p_RG[-1])])
-    t = np.column_stack(
-        [
-            np.broadcast_to(np.asarray(slope_x, dtype=float), n),
-            np.ones(n),
-            np.broadcast_to(np.asarray(slope_z, dtype=float), n),
-        ]
-    )
-    t /= np.sqrt(np.einsum("ni,ni->n", t, t))[:, None]
-    offset = np.asarray(axis_offset, dtype=float).reshape(-1, 2)
-    w = p_RC - (g + np.column_stack([offset[:, 0], np.zeros(len(offset)), offset[:, 1]]))
-    w -= np.einsum("ni,ni->n", w, t)[:, None] * t
-    d = np.sqrt(np.einsum("ni,ni->n", w, w))
-    if not np.all(d > radius):
-        i = int(np.argmin(np.where(d > radius, np.inf, d)))
-        raise ValueError(f"the camera ({d[i]:.4g} m from the axis) is inside the tube (r {radius})")
-    w_hat = w / d[:, None]
-    # n = t x w_hat, as np.cross computes it.
-    nrm = np.empty_like(w_hat)
-    nrm[:, 0] = t[:, 1] * w_hat[:, 2] - t[:, 2] * w_hat[:, 1]
-    nrm[:, 1] = t[:, 2] * w_hat[:, 0] - t[:, 0] * w_hat[:, 2]
-    nrm[:, 2] = t[:, 0] * w_hat[:, 1] - t[:, 1] * w_hat[:, 0]
-    rho = radius / d
-    across = np.sqrt(1.0 - rho**2)
-    flip = np.where(nrm[:, 0] >= 0.0, 1.0, -1.0)
-    out = np.empty((n, len(sides), 3))
-    for j, side in enumerate(sides):
-        sign = float(np.sign(side)) * flip
-        p = g + radius * (rho[:, None] * w_hat + (sign * across)[:, None] * nrm)
-        q = p - (p[:, 1] / t[:, 1])[:, None] * t
-        q[:, 1] = 0.0
-        out[:, j] = q
-    return out
-
-
-def horizon_sample_indices(n_d: int, samples: int) -> np.ndarray:
-    """Which of the n_d + 1 horizon steps are solved: evenly spread, both ends included."""
-    samples = max(1, min(samples, n_d + 1))
-    if samples == 1:
-        return np.array([0])
-    return np.unique(np.round(np.linspace(0, n_d, samples)).astype(int))

@@ -6,20 +6,15 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from systems.interfaces import LinePolynomial
-from systems.planner_math import (
-    SolveFailure,
-    accel_limited_step,
+from systems.correction_horizon import (
     fit_correction_polynomials,
     fuse_corrections,
     horizon_sample_indices,
-    oblique_nominal_lines,
-    pd_servo_error,
-    pd_update,
-    silhouette_nominal_lines,
-    solve_one_line,
-    solve_two_lines,
 )
+from systems.interfaces import LinePolynomial
+from systems.nominal_lines import oblique_nominal_lines, silhouette_nominal_lines
+from systems.pd_servo import accel_limited_step, pd_servo_error, pd_update
+from systems.planner_math import SolveFailure, solve_one_line, solve_two_lines
 
 # The paper's geometry (Fig. 1d): camera ~0.12 m lateral of the tool, ~0.3 m above the
 # tcp, tilted ~20 deg toward the line under the tool; lines 5 cm below the tcp.
@@ -513,11 +508,8 @@ def test_batched_one_line_solves_are_the_scalar_solves():
 
 
 def test_batched_nominal_lines_are_the_scalar_ones():
-    from systems.planner_math import (
-        oblique_nominal_lines_batch,
-        relative_poses,
-        silhouette_nominal_lines_batch,
-    )
+    from systems.nominal_lines import oblique_nominal_lines_batch, silhouette_nominal_lines_batch
+    from systems.planner_math import relative_poses
 
     rng = np.random.default_rng(24)
     p_RG, radius, sides = np.array([0.0, 0.0, 0.1825]), 0.0175, [1, -1]
