@@ -16,3 +16,14 @@ workpiece:
   bend_phases_deg: [75.0, 150.0]
 planner:
   evaluate_vertical: false
+  # Each image's corrections averaged with the previous image's for the instants both saw
+  # (an extension of the paper, see PlannerConfig.horizon_fusion_weight).
+  horizon_fusion_weight: 0.5
+# Eq. (5) of degree 4 on 9 rows (the paper: 5 points a line, Fig. 3): a cubic through 5 rows
+# misses the cable's curved image and biased x_d by about 0.1 mm in the bends (with it
+# 0.055-0.059 mm over seeds 0-2, 0.14-0.15 without).
+vision:
+  poly_degree: 4
+  poly_max_degree: 4
+  rows_per_line: 9
+  min_points: 6
