@@ -12,6 +12,7 @@ from diagrams.builder import Experiment
 from diagrams.metrics import path_error_series, pixel_error, summarize_abs
 from systems.camera import X_TC_of, true_camera_model
 from systems.kinematics import X_FT, tcp_pose
+from systems.path_planner import PathPlanner
 
 
 def _interp_rows(t_query: float, times: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -64,6 +65,13 @@ def evaluate(experiment: Experiment, root_context) -> dict:
         "evaluated_interval_s": [float(t0 + margin), float(min(t1 - margin, t_end))],
         "num_images": len(np.unique(pixel_times)),
     }
+    if isinstance(experiment.planner, PathPlanner):
+        plan = experiment.planner.stored_plan(experiment.planner.GetMyContextFromRoot(root_context))
+        # Images that gave no correction, and two-line images solved on one line.
+        metrics["planner"] = {
+            "rejected_images": int(plan.rejected),
+            "degraded_images": int(plan.degraded_images),
+        }
     return {
         "metrics": metrics,
         "times": times,

@@ -29,12 +29,25 @@ Missing, invalid and stale measurements (documented behaviour, never a jump):
   the line's prediction: newer images will come before the far steps are reached);
 - the output correction is rate-limited: ``transition_rate_m_s`` while acquiring
   (first measurement, or after a fade) and while fading, ``max_correction_rate_m_s``
-  while tracking. Between steps it changes by at most rate · T.
+  while tracking. Between steps it changes by at most rate · T;
+- in two-line mode a measurement with ONE valid line degrades to one-line mode
+  (``one_line_fallback``, default on): x_d from that line, eq. (5), (8), (12), in the plane
+  z_R = z_n + z_d of the held height instead of z_d = 0, the height z_d being the last
+  two-line correction's: its polynomial inside the times it was fitted on, its end value
+  beyond (not the end tangent, which over an occlusion of several images runs away:
+  tube_two_lines with one boundary lost for 0.3 s, horizontal error 0.9 mm held, 1.2 mm
+  along the tangent). The plan is marked ``degraded`` and counted (``Plan.degraded_images``,
+  ``last_degradation``); the held height needs a two-line correction since the last
+  fade to the reference, else the measurement is rejected as before. The x_d read this
+  way moves with the height error: dx_d/dz_d is the slope of the line's viewing plane in
+  the cut y_R = 0 (-0.2 .. -0.4 for the tests' tube boundaries: a held height 1 mm off
+  moves x_d by 0.2-0.4 mm). Back to two lines the rate limits apply as while tracking;
+  the height steps by what the held one missed (fused with the previous image).
 """
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -109,6 +122,10 @@ class PlannerConfig:
     # image noise, which the two-line height reads 12x and the feedforward amplifies (an
     # extension of the paper).
     horizon_fusion_weight: float = 1.0
+    # Two-line mode with one valid line: x_d from that line at the held two-line height
+    # instead of dropping the image (see the module docstring). False: the paper's rule,
+    # both lines or nothing.
+    one_line_fallback: bool = True
 
     def validate(self) -> None:
         p = "planner"
@@ -173,6 +190,11 @@ class Plan(ImmutableValue):
     rejected: int = 0  # measurements that gave no correction
     ik_failures: int = 0
     ik_solved: np.ndarray | None = None  # per step of q_d: the IK found a solution
+    # Two-line mode: the last two-line correction (the height of the one-line fallback).
+    height: CorrectionPolynomials | None = None
+    degraded: bool = False  # ``polynomials`` come from a one-line fallback
+    degraded_images: int = 0  # measurements solved by the one-line fallback
+    last_degradation: str = ""
 
 
 def default_ik(X_FT: RigidTransform) -> IkFunction:
@@ -438,12 +460,15 @@ class PathPlanner(_HorizonPlanner):
         heading_slope: float = 0.0,
         vertical_slope: float = 0.0,
         axis_offset=None,
+        held_z: float | None = None,
     ) -> CorrectionResult | str:
         """The correction of one reference pose from one measurement, or why there is none.
 
         ``heading_slope``, ``vertical_slope``: dx_d/ds and dz_d/ds of the line against the
         reference path; ``axis_offset``: the estimated (x_d, z_d). None / 0: the nominal
-        lines as given (the paper's rigid points).
+        lines as given (the paper's rigid points). ``held_z``: in two-line mode with one
+        valid line (`fallback_line`), x_d from that line at this height (the one-line
+        fallback); None: both lines or none.
         """
         lines = measurement.lines
         X_RC = X_WR.inverse() @ measurement.X_WC
@@ -462,6 +487,11 @@ class PathPlanner(_HorizonPlanner):
         elif heading_slope and self._guide_x is not None:
             nominal = oblique_nominal_lines(nominal, self._guide_x, heading_slope)
         if self._config.evaluate_vertical:
+            j = self.fallback_line(measurement) if held_z is not None else None
+            if j is not None:
+                p_RN = np.asarray(nominal[j], dtype=float) + np.array([0.0, 0.0, held_z])
+                result = solve_one_line(X_RC, lines[j].polynomial, p_RN, self._options)
+                return replace(result, z_d=float(held_z)) if result.ok else result
             if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
                 return "two-line mode needs both lines valid"
             return solve_two_lines(
@@ -479,11 +509,13 @@ class PathPlanner(_HorizonPlanner):
         heading_slopes=None,
         vertical_slopes=None,
         axis_offsets=None,
+        held_z=None,
     ) -> list[np.ndarray | str]:
         """`solve` of N horizon steps at once, with the camera poses M_RC (N, 4, 4) in their
         reference frames; per step the correction (x_d, z_d) or why there is none
-        (including a correction beyond max_correction_m). Slopes and offsets (N,), (N, 2)
-        as in `solve` (None: the nominal lines as given)."""
+        (including a correction beyond max_correction_m). Slopes, offsets and held
+        heights (N,), (N, 2), (N,) as in `solve` (None: the nominal lines as given; no
+        one-line fallback)."""
         lines = measurement.lines
         n = len(M_RC)
         if n == 0:
@@ -499,7 +531,14 @@ class PathPlanner(_HorizonPlanner):
             nominal = oblique_nominal_lines_batch(nominal, self._guide_x, heading_slopes)
         else:
             nominal = np.broadcast_to(nominal, (n, *nominal.shape))
-        if self._config.evaluate_vertical:
+        fallback = self.fallback_line(measurement) if held_z is not None else None
+        if fallback is not None:
+            held_z = np.asarray(held_z, dtype=float).reshape(n)
+            p_RN = nominal[:, fallback].copy()
+            p_RN[:, 2] += held_z
+            out = solve_one_line_batch(M_RC, lines[fallback].polynomial, p_RN, self._options)
+            out = replace(out, z_d=np.where(out.ok, held_z, out.z_d))
+        elif self._config.evaluate_vertical:
             if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
                 return ["two-line mode needs both lines valid"] * n
             out = solve_two_lines_batch(
@@ -536,18 +575,42 @@ class PathPlanner(_HorizonPlanner):
                 results.append(np.array([x_d, z_d]))
         return results
 
+    def fallback_line(self, measurement: LineMeasurement) -> int | None:
+        """In two-line mode with ``one_line_fallback``: the index of the one valid line of
+        a measurement whose other line is invalid; None otherwise."""
+        if not (self._config.evaluate_vertical and self._config.one_line_fallback):
+            return None
+        usable = [line.valid and line.polynomial is not None for line in measurement.lines[:2]]
+        if len(usable) < 2 or usable.count(True) != 1:
+            return None
+        return usable.index(True)
+
+    @staticmethod
+    def held_heights(height: CorrectionPolynomials, times: np.ndarray) -> np.ndarray:
+        """z_d of the last two-line correction at ``times``: its polynomial where it was
+        fitted, its end values beyond (held, not continued along the end tangent)."""
+        return height.evaluate(np.clip(times, height.t_lo, height.t_hi))[:, 1]
+
     def corrections_from(
-        self, measurement: LineMeasurement, times: np.ndarray
+        self,
+        measurement: LineMeasurement,
+        times: np.ndarray,
+        height: CorrectionPolynomials | None = None,
     ) -> CorrectionPolynomials | str:
         """The paper's horizon trick: solve a few steps, fit polynomials in time.
 
         All steps are solved in one batch (cheaper than the samples and the bisection's
         steps one after the other); the samples and the steps the bisection for the end
         of the visible part visits are read from it, and only those enter the fit.
+        ``height``: the last two-line correction, for the one-line fallback of a
+        measurement with one valid line (`fallback_line`); None: no fallback.
         """
         M_RC = relative_poses(self._path.pose_matrices(times), measurement.X_WC.GetAsMatrix4())
         samples = self._samples
-        solved = self.solve_steps(measurement, M_RC)
+        held = None
+        if height is not None and self.fallback_line(measurement) is not None:
+            held = self.held_heights(height, times)
+        solved = self.solve_steps(measurement, M_RC, held_z=held)
         cache: dict[int, np.ndarray | str] = {i: solved[i] for i in samples}
         ok = [i for i in samples if not isinstance(cache[i], str)]
         if not ok:
@@ -579,7 +642,12 @@ class PathPlanner(_HorizonPlanner):
         slopes[speeds < 0.05] = 0.0
         offsets = fit.evaluate(times[good_steps]) if self._silhouette is not None else None
         refined = self.solve_steps(
-            measurement, M_RC[good_steps], slopes[:, 0], slopes[:, 1], offsets
+            measurement,
+            M_RC[good_steps],
+            slopes[:, 0],
+            slopes[:, 1],
+            offsets,
+            None if held is None else held[good_steps],
         )
         refined_steps = [
             i for i, r in zip(good_steps, refined, strict=True) if not isinstance(r, str)
@@ -612,19 +680,37 @@ class PathPlanner(_HorizonPlanner):
         measurement = self.get_input_port(0).Eval(context)
         polynomials, exposure = state.polynomials, state.exposure_time
         last_failure, rejected = state.last_failure, state.rejected
+        height, degraded = state.height, state.degraded
+        degraded_images, last_degradation = state.degraded_images, state.last_degradation
         if measurement.sequence != state.last_sequence and measurement.sequence >= 0:
-            if measurement.exposure_time > times[0] - cfg.max_measurement_age_s:
-                result = self.corrections_from(measurement, times)
+            fallback = self.fallback_line(measurement)
+            if measurement.exposure_time <= times[0] - cfg.max_measurement_age_s:
+                result = "measurement older than max_measurement_age_s"
+            elif fallback is not None and height is None:
+                result = "one-line fallback needs a two-line correction first"
+            else:
+                result = self.corrections_from(
+                    measurement, times, height if fallback is not None else None
+                )
                 recent = exposure >= measurement.exposure_time - cfg.max_measurement_age_s
                 if not isinstance(result, str) and polynomials is not None and recent:
                     weight, degree = cfg.horizon_fusion_weight, cfg.correction_poly_degree
                     result = fuse_corrections(result, polynomials, times, weight, degree)
-            else:
-                result = "measurement older than max_measurement_age_s"
             if isinstance(result, str):
                 last_failure, rejected = result, rejected + 1
             else:
                 polynomials, exposure = result, measurement.exposure_time
+                degraded = fallback is not None
+                if degraded:
+                    lost = measurement.lines[1 - fallback]
+                    why = f" ({lost.reason})" if lost.reason else ""
+                    degraded_images += 1
+                    last_degradation = (
+                        f"line {1 - fallback} invalid{why}: x_d from line {fallback} "
+                        "at the held two-line height"
+                    )
+                elif cfg.evaluate_vertical:
+                    height = polynomials
         if polynomials is None:
             target, status = np.zeros((len(times), 2)), REFERENCE
         else:
@@ -636,6 +722,7 @@ class PathPlanner(_HorizonPlanner):
             status = TRACKING if fresh else FADING
             if not np.any(w > 0):
                 polynomials, status = None, REFERENCE
+                height, degraded = None, False
         target = np.clip(target, -cfg.max_correction_m, cfg.max_correction_m)
         caught_up = state.caught_up and status == TRACKING
         rate = cfg.max_correction_rate_m_s if caught_up else cfg.transition_rate_m_s
@@ -659,6 +746,10 @@ class PathPlanner(_HorizonPlanner):
             rejected=rejected,
             ik_failures=state.ik_failures + ik_failures,
             ik_solved=ik_solved,
+            height=height,
+            degraded=degraded,
+            degraded_images=degraded_images,
+            last_degradation=last_degradation,
         )
 
 
