@@ -236,6 +236,27 @@ def robot_joints(plant: MultibodyPlant, instance: ModelInstanceIndex) -> RobotJo
     return RobotJoints(q_index.astype(int), v_index.astype(int), actuator_v, effort_limit, v_max)
 
 
+def checked_periods(
+    plant: MultibodyPlant,
+    config: IndustrialControllerConfig | None,
+    interface_period_s: float,
+    control_period_s: float | None,
+    who: str,
+) -> tuple[IndustrialControllerConfig, float, float]:
+    """(validated config, interface period, control period) of a KRC loop implementation;
+    the control period defaults to the plant's time step (``who`` names the class)."""
+    config = config or IndustrialControllerConfig()
+    config.validate()
+    if not interface_period_s > 0:
+        raise ValueError(f"interface_period_s must be positive, got {interface_period_s}")
+    dt = plant.time_step() if control_period_s is None else control_period_s
+    if not dt > 0:
+        raise ValueError(
+            f"{who} needs control_period_s for a continuous plant, got {control_period_s}"
+        )
+    return config, float(interface_period_s), float(dt)
+
+
 class ControllerInfo:
     """What both implementations of the KRC loop tell about themselves (read-only).
 
@@ -290,22 +311,13 @@ class IndustrialController(ControllerInfo, LeafSystem):
         control_period_s: float | None = None,
     ):
         super().__init__()
-        config = config or IndustrialControllerConfig()
-        config.validate()
-        if not interface_period_s > 0:
-            raise ValueError(f"interface_period_s must be positive, got {interface_period_s}")
+        config, self._period, self._dt = checked_periods(
+            plant, config, interface_period_s, control_period_s, "IndustrialController"
+        )
         self._config = config
-        self._period = float(interface_period_s)
         self._plant = plant
         self._instance = instance
         self._scratch = plant.CreateDefaultContext()
-        dt = plant.time_step() if control_period_s is None else control_period_s
-        if not dt > 0:
-            raise ValueError(
-                "IndustrialController needs control_period_s for a continuous plant, "
-                f"got {control_period_s}"
-            )
-        self._dt = float(dt)
 
         joints = robot_joints(plant, instance)
         self._joints = joints

@@ -52,6 +52,7 @@ from systems.industrial_controller import (
     ControllerInfo,
     IndustrialController,
     IndustrialControllerConfig,
+    checked_periods,
     robot_joints,
 )
 from systems.interfaces import NUM_JOINTS
@@ -210,16 +211,9 @@ class DrakeIndustrialController(ControllerInfo, Diagram):
         control_period_s: float | None = None,
     ):
         super().__init__()
-        config = config or IndustrialControllerConfig()
-        config.validate()
-        if not interface_period_s > 0:
-            raise ValueError(f"interface_period_s must be positive, got {interface_period_s}")
-        dt = plant.time_step() if control_period_s is None else control_period_s
-        if not dt > 0:
-            raise ValueError(
-                "DrakeIndustrialController needs control_period_s for a continuous plant, "
-                f"got {control_period_s}"
-            )
+        config, interface_period_s, dt = checked_periods(
+            plant, config, interface_period_s, control_period_s, "DrakeIndustrialController"
+        )
         steps = interface_period_s / dt
         if abs(steps - round(steps)) > 1e-9:
             raise ValueError(
@@ -234,8 +228,8 @@ class DrakeIndustrialController(ControllerInfo, Diagram):
                 f"nv={plant.num_velocities()}; use implementation: python"
             )
         self._config = config
-        self._period = float(interface_period_s)
-        self._dt = float(dt)
+        self._period = interface_period_s
+        self._dt = dt
         self._steps = round(steps)
         self._joints = joints
         scratch = plant.CreateDefaultContext()
