@@ -184,6 +184,26 @@ def greedy_cover(pool: list, count: int, cells: tuple[int, int]) -> list[RigidTr
     return chosen
 
 
+def random_board_pose(
+    rng: np.random.Generator,
+    distance_m: tuple[float, float],
+    max_tilt_deg: float,
+    half: np.ndarray,
+    c_B: np.ndarray,
+    facing_away: bool,
+) -> RigidTransform:
+    """A candidate X_CB: the board's centre c_B at a random distance along a random ray
+    within ``half`` (normalized half-extent of the image), tilted up to max_tilt_deg about
+    x and y, rolled up to 20 deg; ``facing_away`` turns it by pi about x first."""
+    d = rng.uniform(*distance_m)
+    tilt = np.radians(rng.uniform(-max_tilt_deg, max_tilt_deg, size=2))
+    roll = np.radians(rng.uniform(-20, 20))
+    flip = np.pi if facing_away else 0.0
+    R_CB = RollPitchYaw(flip + tilt[0], tilt[1], roll).ToRotationMatrix()
+    target = rng.uniform(-1.0, 1.0, size=2) * half
+    return RigidTransform(R_CB, np.array([target[0] * d, target[1] * d, d]) - R_CB.multiply(c_B))
+
+
 def charuco_view_poses(
     config: CameraConfig,
     spec: CharucoSpec,
@@ -204,13 +224,7 @@ def charuco_view_poses(
     cells = (16, 6)
     pool: list[tuple[RigidTransform, np.ndarray]] = []
     for _ in range(candidates):
-        d = rng.uniform(0.25, 0.6)
-        tilt = np.radians(rng.uniform(-max_tilt_deg, max_tilt_deg, size=2))
-        R_CB = RollPitchYaw(tilt[0], tilt[1], np.radians(rng.uniform(-20, 20))).ToRotationMatrix()
-        target = rng.uniform(-1.0, 1.0, size=2) * half
-        X_CB = RigidTransform(
-            R_CB, np.array([target[0] * d, target[1] * d, d]) - R_CB.multiply(c_B)
-        )
+        X_CB = random_board_pose(rng, (0.25, 0.6), max_tilt_deg, half, c_B, facing_away=False)
         p_C = X_CB.multiply(corners_B.T).T
         if (p_C[:, 2] < 0.1).any():
             continue
@@ -250,14 +264,7 @@ def view_poses(
     cells = (16, 6)
     pool: list[tuple[RigidTransform, np.ndarray]] = []
     for _ in range(candidates):
-        d = rng.uniform(0.33, 0.8)
-        tilt = np.radians(rng.uniform(-max_tilt_deg, max_tilt_deg, size=2))
-        roll = np.radians(rng.uniform(-20, 20))
-        R_CB = RollPitchYaw(np.pi + tilt[0], tilt[1], roll).ToRotationMatrix()
-        target = rng.uniform(-1.0, 1.0, size=2) * half
-        X_CB = RigidTransform(
-            R_CB, np.array([target[0] * d, target[1] * d, d]) - R_CB.multiply(c_B)
-        )
+        X_CB = random_board_pose(rng, (0.33, 0.8), max_tilt_deg, half, c_B, facing_away=True)
         uv, ok = model.project(X_CB.multiply(outline.T).T)
         if not (ok.all() and model.in_image(uv, margin=4.0).all()):
             continue
