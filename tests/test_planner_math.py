@@ -435,6 +435,14 @@ def _same_result(batch, i, scalar, tol=1e-12):
     np.testing.assert_allclose(res.eta, scalar.eta, atol=1e-9, equal_nan=True)
 
 
+def poses_along_path(X_ref: RigidTransform, lo: float, hi: float, n: int) -> list:
+    """``X_ref`` moved along y_R (the path) to n evenly spaced offsets from lo to hi."""
+    return [
+        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
+        for dy in np.linspace(lo, hi, n)
+    ]
+
+
 def test_batched_two_line_solves_are_the_scalar_solves():
     """One measurement (one pair of lines) solved at many camera poses at once, eq. (5),
     (8), (11), (13): each row is the scalar solve, failures included."""
@@ -446,10 +454,7 @@ def test_batched_two_line_solves_are_the_scalar_solves():
     short = [LinePolynomial(p.coefficients, p.eta_min + 0.25, p.eta_max) for p in pair]
     # Poses of the horizon: the reference pose moved along y_R (some see the line's
     # point outside the short polynomials' range) and per-pose nominal points.
-    X = [
-        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
-        for dy in np.linspace(-0.08, 0.08, 13)
-    ]
+    X = poses_along_path(X_ref, -0.08, 0.08, 13)
     nominal = [[n + rng.normal(0.0, 1e-3, 3) * [1, 0, 1] for n in NOMINAL] for _ in X]
     M = np.array([x.GetAsMatrix4() for x in X])
     n0, n1 = np.array([n[0] for n in nominal]), np.array([n[1] for n in nominal])
@@ -471,10 +476,7 @@ def test_batched_two_line_outcomes_cover_failures():
     X_ref = camera_in_reference(rng)
     pair = [exact_poly(X_ref, n + np.array([0.02, 0.0, -0.01]), rng) for n in NOMINAL]
     short = [LinePolynomial(p.coefficients, p.eta_min + 0.3, p.eta_max) for p in pair]
-    X = [
-        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
-        for dy in np.linspace(-0.1, 0.1, 11)
-    ]
+    X = poses_along_path(X_ref, -0.1, 0.1, 11)
     M = np.array([x.GetAsMatrix4() for x in X])
     failures = set()
     for lines, opts in ((short, None), (pair, SolverOptions(max_iterations=1))):
@@ -492,10 +494,7 @@ def test_batched_one_line_solves_are_the_scalar_solves():
     rng = np.random.default_rng(23)
     X_ref = camera_in_reference(rng)
     poly = exact_poly(X_ref, NOMINAL[0] + np.array([0.03, 0.0, 0.0]), rng)
-    X = [
-        RigidTransform(X_ref.rotation(), X_ref.translation() + np.array([0.0, dy, 0.0]))
-        for dy in np.linspace(-0.12, 0.12, 15)
-    ]
+    X = poses_along_path(X_ref, -0.12, 0.12, 15)
     X.append(
         RigidTransform(X_ref.rotation() @ RotationMatrix.MakeXRotation(np.pi), X_ref.translation())
     )
