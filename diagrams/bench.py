@@ -227,7 +227,7 @@ def micro_benchmarks(frames: int, rendered: tuple[Experiment, Simulator] | None 
     out["feedforward_step_ms"] = 1e3 * benchmark_step(repeats=max(10, 20 * frames))
     if rendered is not None:
         experiment, simulator = rendered
-        sampler = experiment.diagram.GetSubsystemByName("camera_sampler")
+        sampler = experiment.camera_sampler
         context = sampler.GetMyContextFromRoot(simulator.get_context())
         image = sampler.GetOutputPort("stamped_image").Eval(context)
         out.update(benchmark_vision(experiment.sensor, image, frames=frames))

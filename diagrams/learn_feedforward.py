@@ -391,13 +391,16 @@ def horizon_noise_gain(
     seed: int = 0,
     robot_factory: RobotFactory = kr6_robot,
     interval: tuple[float, float] | None = None,
+    clean: MotionRecord | None = None,
 ) -> dict:
     """The tracking error's response to white noise of `noise_rad` on every entry of
     every predicted horizon, on the plant: q_d run twice, clean and noisy; per joint
     RMS(q_a,noisy - q_a,clean) / noise (`joint`, dimensionless), and the tcp's RMS
-    deviation per radian of noise (`tcp_m_per_rad`), over `interval` (default: all)."""
+    deviation per radian of noise (`tcp_m_per_rad`), over `interval` (default: all).
+    ``clean``: the clean run of these params and q_d if the caller has it already."""
     kw = dict(setup=setup, n_d=n_d, robot_factory=robot_factory)
-    clean = run_motion(q_d, params, **kw)
+    if clean is None:
+        clean = run_motion(q_d, params, **kw)
     noisy = run_motion(q_d, params, horizon_noise_rad=noise_rad, noise_seed=seed, **kw)
     sel = slice(None)
     if interval is not None:
@@ -493,8 +496,9 @@ def learn(
             params = refine_parameters(
                 [r.q_d for r in records], [r.q_a for r in records], params, coupling, reg
             )
+    # The last pass's validation run is the final filter's clean run.
     plant_gain = horizon_noise_gain(
-        params, validation, noise_rad, setup, n_d, robot_factory=robot_factory
+        params, validation, noise_rad, setup, n_d, robot_factory=robot_factory, clean=val
     )
     if verbose:
         print(
@@ -638,9 +642,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.horizon_noise_growth,
     )
 
-    setup = RobotSetup(payload_kg=args.payload_kg)
+    q0 = default_working_configuration()
+    # q_nominal given once: the robot factory would solve it again for every motion run.
+    setup = RobotSetup(payload_kg=args.payload_kg, q_nominal=q0)
     T = setup.rates.interface_period_s
-    q0 = default_working_configuration(setup.X_WB)
     excitations = default_excitations(q0, T, args.multisines, args.duration)
     validation = reference_circle_motion(T, setup.X_WB)
     t0 = time.perf_counter()

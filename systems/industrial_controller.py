@@ -323,11 +323,10 @@ class IndustrialController(ControllerInfo, LeafSystem):
         self._joints = joints
         self._q_index, self._v_index = joints.q_index, joints.v_index
         self._actuator_v = joints.actuator_v
-        self._effort_limit, self._v_max = joints.effort_limit, joints.v_max
         self._position_gain = 1.0 / config.time_constant_s
         self._velocity_gain = config.velocity_bandwidth_rad_s
-        self._v_limit = self._v_max if config.limit_speed else None
-        self._torque_limit = self._effort_limit if config.limit_torque else None
+        self._v_limit = joints.v_max if config.limit_speed else None
+        self._torque_limit = joints.effort_limit if config.limit_torque else None
 
         rows = config.dead_time_cycles + 2
         self._rows = rows

@@ -241,7 +241,6 @@ class DrakeIndustrialController(ControllerInfo, Diagram):
         self._q_nominal = plant.GetPositions(scratch, instance)
         M = plant.CalcMassMatrix(scratch)
         self._M_nominal = M[np.ix_(joints.v_index, joints.v_index)]
-        self._inertia = np.diag(self._M_nominal).copy()
 
         builder = DiagramBuilder()
         n = NUM_JOINTS
@@ -384,7 +383,7 @@ class DrakeIndustrialController(ControllerInfo, Diagram):
     @property
     def inertia_diag(self) -> np.ndarray:
         """diag M at the nominal configuration (A1..A6), kg·m²: the velocity-loop scale."""
-        return self._inertia.copy()
+        return np.diag(self._M_nominal).copy()
 
     @property
     def q_nominal(self) -> np.ndarray:
@@ -431,8 +430,6 @@ def make_industrial_controller(
     q_nominal: np.ndarray | None = None,
 ) -> LeafSystem | Diagram:
     """The controller that ``config.implementation`` names ("drake" or "python")."""
-    config = config or IndustrialControllerConfig()
-    config.validate()
-    if config.implementation == "python":
+    if (config or IndustrialControllerConfig()).implementation == "python":
         return IndustrialController(plant, instance, config, interface_period_s)
     return DrakeIndustrialController(plant, instance, config, interface_period_s, q_nominal)
