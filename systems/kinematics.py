@@ -271,8 +271,7 @@ def solve_flange_ik(R_BF, p_BF, q_seed) -> np.ndarray:
         if d >= best_d:
             continue
         if violation is None:
-            if d < best_d:
-                best, best_d = q, d
+            best, best_d = q, d
         elif d < nearest_bad_d:
             nearest_bad, nearest_bad_d = violation, d
     if best is None:

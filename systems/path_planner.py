@@ -202,34 +202,26 @@ def default_ik(X_FT: RigidTransform) -> IkFunction:
     return lambda X_BT, q_seed: kinematics.solve_ik(X_BT, q_seed, X_FT)
 
 
-def _ik_errors():
-    return (kinematics.IkError,)
-
-
 def rate_limit_chain(start: np.ndarray, targets: np.ndarray, max_step: float) -> np.ndarray:
     """out[i] = out[i-1] + clip(targets[i] - out[i-1], ±max_step), out[-1] = start."""
     targets = np.asarray(targets, dtype=float)
     prev = np.asarray(start, dtype=float)
-    if not (np.isfinite(targets).all() and np.isfinite(prev).all()):
+    two_columns = targets.ndim == 2 and targets.shape[1] == 2 and prev.shape == (2,)
+    if not (two_columns and np.isfinite(targets).all() and np.isfinite(prev).all()):
         out = np.empty_like(targets)
         for i, target in enumerate(targets):
             prev = prev + np.minimum(np.maximum(target - prev, -max_step), max_step)
             out[i] = prev
         return out
-    # The same arithmetic on floats (a chain of scalars: numpy's per-call cost dominates).
+    # The planner's (x_d, z_d) horizon: the same arithmetic on floats (a chain of scalars,
+    # where numpy's per-call cost dominates).
     m = float(max_step)
-    if targets.ndim == 2 and targets.shape[1] == 2 and prev.shape == (2,):
-        rows, (x, z) = [], prev.tolist()
-        for tx, tz in targets.tolist():
-            dx, dz = tx - x, tz - z
-            x += m if dx > m else (-m if dx < -m else dx)
-            z += m if dz > m else (-m if dz < -m else dz)
-            rows.append((x, z))
-        return np.array(rows, dtype=float).reshape(targets.shape)
-    rows, p = [], prev.tolist()
-    for target in targets.tolist():
-        p = [a + min(max(b - a, -m), m) for a, b in zip(p, target, strict=True)]
-        rows.append(p)
+    rows, (x, z) = [], prev.tolist()
+    for tx, tz in targets.tolist():
+        dx, dz = tx - x, tz - z
+        x += m if dx > m else (-m if dx < -m else dx)
+        z += m if dz > m else (-m if dz < -m else dz)
+        rows.append((x, z))
     return np.array(rows, dtype=float).reshape(targets.shape)
 
 
@@ -259,7 +251,7 @@ class _HorizonPlanner(LeafSystem):
         self._flange_ik = ik is None
         self._M_BW = self._X_BW.GetAsMatrix4()
         self._M_TF = X_FT.inverse().GetAsMatrix4()
-        self._ik_error_types = (ValueError, *_ik_errors())
+        self._ik_error_types = (ValueError, kinematics.IkError)
         self.DeclareAbstractInputPort("line_measurement", AbstractValue.Make(empty_measurement()))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(self._initial_state()))
         self._plan_cache = self.DeclareCacheEntry(

@@ -11,7 +11,7 @@ tcp pose in the reference frame, eq. (3).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 
 import numpy as np
@@ -265,9 +265,6 @@ class BatchCorrections:
     failures: tuple[SolveFailure, ...]
     details: tuple[str, ...]
 
-    def __len__(self) -> int:
-        return len(self.ok)
-
     def reason(self, i: int) -> str:
         failure, detail = self.failures[i], self.details[i]
         return failure.value if not detail else f"{failure.value}: {detail}"
@@ -501,12 +498,9 @@ def solve_two_lines_batch(
     n = len(T)
     R, t = T[:, :3, :3], T[:, :3, 3]
     n0, n1 = _points3(p_RN0, n), _points3(p_RN1, n)
-    nominal = np.stack([n0, n1], axis=1)  # (n, line, xyz)
     # Eq. (6) at the nominal points: the start, u = (xi0, xi1, eta0, eta1, z0, z1).
-    p_CN = np.einsum("nji,nlj->nli", R, nominal - t[:, None, :])
-    z = p_CN[:, :, 2]
-    safe = np.where(np.abs(z) < 1e-12, 1e-12, z)
-    U0 = np.concatenate([p_CN[:, :, 0] / safe, p_CN[:, :, 1] / safe, z], axis=1)
+    s0, s1 = _nominal_start_batch(R, t, n0), _nominal_start_batch(R, t, n1)
+    U0 = np.column_stack([s0[0], s1[0], s0[1], s1[1], s0[2], s1[2]])
     f = horner_columns((poly0, poly1))
     J0 = np.zeros((n, 6, 6))
     J0[:, 0, 0] = J0[:, 1, 1] = 1.0
@@ -515,7 +509,7 @@ def solve_two_lines_batch(
         R[:, None, :, 1],
         R[:, None, :, 2],
         t[:, 1:2],
-        nominal[:, :, ::2],  # (x_n, z_n) of each line, for (11) and (13)
+        np.stack([n0, n1], axis=1)[:, :, ::2],  # (x_n, z_n) of each line, for (11), (13)
         R[:, _J_R_ROW, _J_R_COL] * _J_R_SIGN,
         J0,
     )
@@ -591,16 +585,4 @@ def solve_one_line_batch(
     U = newton[0]
     out = _finish_batch(T, (poly,), U[:, 0:1], U[:, 1:2], U[:, 2:3], p_RN, newton, opts)
     # (12) holds with z_d = 0 by construction; report it exactly.
-    z_d = np.where(out.ok, 0.0, out.z_d)
-    return BatchCorrections(
-        out.ok,
-        out.x_d,
-        z_d,
-        out.xi,
-        out.eta,
-        out.z,
-        out.iterations,
-        out.residual,
-        out.failures,
-        out.details,
-    )
+    return replace(out, z_d=np.where(out.ok, 0.0, out.z_d))
