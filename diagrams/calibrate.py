@@ -37,6 +37,7 @@ from systems.camera import (
     process_frame,
     sample_rng,
 )
+from systems.mesh_files import DEFAULT_MESH_DIR, mesh_dir, write_if_changed
 
 WHITE = np.array([0.92, 0.92, 0.92, 1.0])
 BLACK = np.array([0.06, 0.06, 0.06, 1.0])
@@ -115,8 +116,7 @@ def write_charuco_obj(spec: CharucoSpec, out_dir: Path, px_per_square: int = 160
     ChArUco (x right, y down the printed board, z into it), one white square of margin."""
     nx, ny = spec.squares
     p, s = px_per_square, spec.square_m
-    out_dir.mkdir(parents=True, exist_ok=True)
-    png = out_dir / "charuco.png"
+    png = mesh_dir(out_dir) / "charuco.png"
     image = spec.board().generateImage(((nx + 2) * p, (ny + 2) * p), marginSize=p, borderBits=1)
     cv2.imwrite(str(png), image)
     x0, y0, x1, y1 = -s, -s, (nx + 1) * s, (ny + 1) * s
@@ -137,11 +137,10 @@ def write_charuco_obj(spec: CharucoSpec, out_dir: Path, px_per_square: int = 160
             "f 1/1/1 4/4/1 3/3/1 2/2/1",
         ]
     )
-    (out_dir / "charuco.obj").write_text(obj + "\n")
-    (out_dir / "charuco.mtl").write_text(
-        f"newmtl board\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nNs 1\nillum 1\nmap_Kd {png.resolve()}\n"
+    mtl = f"newmtl board\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nNs 1\nillum 1\nmap_Kd {png.resolve()}\n"
+    return (
+        write_if_changed(out_dir, {"charuco.mtl": mtl, "charuco.obj": obj + "\n"}) / "charuco.obj"
     )
-    return out_dir / "charuco.obj"
 
 
 def add_charuco_geometry(plant, body, spec: CharucoSpec) -> None:
@@ -156,7 +155,7 @@ def add_charuco_geometry(plant, body, spec: CharucoSpec) -> None:
 
     nx, ny = spec.squares
     name = f"charuco_{nx}x{ny}_{spec.square_m * 1e3:g}mm_{spec.marker_m * 1e3:g}mm"
-    obj = write_charuco_obj(spec, REPO_DIR / "out" / "meshes" / name)
+    obj = write_charuco_obj(spec, DEFAULT_MESH_DIR / name)
     instance = GeometryInstance(RigidTransform(), Mesh(str(obj)), "charuco")
     illustration = IllustrationProperties()
     illustration.AddProperty("phong", "diffuse", Rgba(0.7, 0.7, 0.7, 1.0))

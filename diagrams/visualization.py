@@ -60,7 +60,7 @@ def add_camera_frustum(
 
 def draw_reference_path(meshcat: Meshcat, reference_path, dt: float = 0.01) -> None:
     times = np.arange(0.0, reference_path.duration + dt, dt)
-    p = np.array([reference_path.pose(t).translation() for t in times]).T
+    p = reference_path.positions(times).T
     meshcat.SetLine("/paths/reference", p, 2.0, REFERENCE_RGBA)
 
 

@@ -153,17 +153,6 @@ def _measure_edge_noise(
     return float(np.std(errors)) if len(errors) > trials // 2 else np.inf
 
 
-def _row_crossings(uv: np.ndarray, row: float) -> np.ndarray:
-    """All columns where a pixel polyline (NaN rows = gaps) crosses an image row."""
-    u, v = uv[:, 0], uv[:, 1]
-    ok = np.isfinite(v[:-1]) & np.isfinite(v[1:]) & (v[:-1] != v[1:])
-    with np.errstate(invalid="ignore"):
-        cross = ok & ((v[:-1] - row) * (v[1:] - row) <= 0.0)
-    j = np.flatnonzero(cross)
-    s = (row - v[j]) / (v[j + 1] - v[j])
-    return u[j] + s * (u[j + 1] - u[j])
-
-
 def project_line(points_W: np.ndarray, X_WC: RigidTransform, model: CameraModel) -> np.ndarray:
     """TRUE line points -> distorted pixels (Nx2) with `model`; NaN behind the camera or gaps."""
     p_W = np.asarray(points_W, dtype=float).reshape(-1, 3)
@@ -190,7 +179,7 @@ def project_lines(
 def _nearest_crossings(
     uv: np.ndarray, rows: np.ndarray, centres: np.ndarray, first: np.ndarray, last: np.ndarray
 ) -> np.ndarray:
-    """Per row j: the crossing of the pixel polyline with rows[j] (`_row_crossings`) inside
+    """Per row j: the crossing of the pixel polyline with rows[j] inside
     [first[j], last[j]] nearest centres[j] (the first such in the polyline's order), or NaN."""
     u, v = uv[:, 0], uv[:, 1]
     out = np.full(len(rows), np.nan)
@@ -415,7 +404,7 @@ def line_sources_from_workpiece(workpiece) -> list[LineSource]:
             return SilhouetteLineSource(guide, ("left", "right"))
         if name in ("left", "right"):
             return SilhouetteLineSource(guide, (name,))
-        return lambda p_WCam: workpiece.line_points_W(name, p_WCam)
+        raise ValueError(f"no line source for workpiece line {name!r}")
 
     return [source(name) for name in workpiece.line_names]
 

@@ -52,3 +52,15 @@ def write_content_addressed(
     if not path.exists():
         write_text_atomic(path, text)
     return path
+
+
+def write_if_changed(out_dir: str | Path | None, files: dict[str, str]) -> Path:
+    """Write each ``name: text`` into ``mesh_dir(out_dir)`` (atomically) unless the file
+    already holds that text, for meshes that refer to each other by fixed names (OBJ +
+    MTL); the folder."""
+    folder = mesh_dir(out_dir)
+    for name, text in files.items():
+        path = folder / name
+        if not path.exists() or path.read_text() != text:
+            write_text_atomic(path, text)
+    return folder

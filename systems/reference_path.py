@@ -206,10 +206,7 @@ class ReferencePath:
 
     def angle(self, t):
         """Polar angle of the tcp about the circle's centre, rad (unwrapped)."""
-        s = self.arc_length(t)
-        if isinstance(s, float):
-            return self._theta0 + self._sign * s / self._config.radius
-        return self._theta0 + self._sign * np.asarray(s) / self._config.radius
+        return self._theta0 + self._sign * self.arc_length(t) / self._config.radius
 
     def positions(self, times) -> np.ndarray:
         """Tcp positions p_WR at the times, (N, 3)."""

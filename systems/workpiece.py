@@ -25,9 +25,8 @@ from pydrake.math import RigidTransform
 from systems.mesh_files import (
     DEFAULT_MESH_DIR,
     REPO_DIR,
-    mesh_dir,
     write_content_addressed,
-    write_text_atomic,
+    write_if_changed,
 )
 
 KINDS = ("tube", "cable")
@@ -597,13 +596,8 @@ def write_floor_obj(
     texture_path: str | Path = FLOOR_TEXTURE_PNG,
 ) -> Path:
     """Writes floor.obj and floor.mtl (map_Kd: the texture's absolute path) into out_dir."""
-    out_dir = mesh_dir(out_dir)
     obj, mtl = floor_obj_text(size_m, tile_m, str(Path(texture_path).resolve()))
-    for name, text in (("floor.mtl", mtl), ("floor.obj", obj)):
-        path = out_dir / name
-        if not path.exists() or path.read_text() != text:
-            write_text_atomic(path, text)
-    return out_dir / "floor.obj"
+    return write_if_changed(out_dir, {"floor.mtl": mtl, "floor.obj": obj}) / "floor.obj"
 
 
 def register_textured_floor(

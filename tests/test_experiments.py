@@ -161,7 +161,7 @@ def _first_images(seed: int, camera_seed: int = 0):
     experiment.station.set_initial_positions(simulator.get_mutable_context(), experiment.q_initial)
     simulator.Initialize()
     simulator.AdvanceTo(0.001)
-    sampler = experiment.diagram.GetSubsystemByName("camera_sampler")
+    sampler = experiment.camera_sampler
     image = sampler.GetOutputPort("stamped_image").Eval(
         sampler.GetMyContextFromRoot(simulator.get_context())
     )

@@ -18,7 +18,6 @@ from synthetic_scene import FloorBand, render, tilted_camera_pose, true_line_px,
 from systems.geometric_sensor import (
     GeometricLineSensor,
     GeometricSensorConfig,
-    _row_crossings,
     edge_position_noise_px,
     line_sources_from_workpiece,
     project_line,
@@ -32,6 +31,17 @@ MODEL = true_model()
 X_WC = tilted_camera_pose()
 BAND = FloorBand()
 TWO = VisionConfig(line_kinds=["either", "either"])
+
+
+def _row_crossings(uv: np.ndarray, row: float) -> np.ndarray:
+    """Reference: all columns where a pixel polyline (NaN rows = gaps) crosses an image row."""
+    u, v = uv[:, 0], uv[:, 1]
+    ok = np.isfinite(v[:-1]) & np.isfinite(v[1:]) & (v[:-1] != v[1:])
+    with np.errstate(invalid="ignore"):
+        cross = ok & ((v[:-1] - row) * (v[1:] - row) <= 0.0)
+    j = np.flatnonzero(cross)
+    s = (row - v[j]) / (v[j + 1] - v[j])
+    return u[j] + s * (u[j + 1] - u[j])
 
 
 def _band_lines(band: FloorBand = BAND) -> list[np.ndarray]:

@@ -19,6 +19,8 @@ from jupyter_client import AsyncKernelManager
 from jupyter_client.kernelspec import KernelSpecManager
 from nbclient import NotebookClient
 
+from diagrams.notebook_support import SHORT_ENV
+
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 TIMEOUT_S = 240
 
@@ -61,7 +63,7 @@ class Executed:
         )
 
     def __enter__(self):
-        env = {**os.environ, "TILTRACK_NOTEBOOK_SHORT": "1"}
+        env = {**os.environ, SHORT_ENV: "1"}
         self.cm = self.client.setup_kernel(env=env)
         self.cm.__enter__()
         for index, cell in enumerate(self.nb.cells):
