@@ -408,16 +408,18 @@ class PathPlanner(_HorizonPlanner):
         config.validate()
         self._config = config
         self._nominal = [np.array([float(x), 0.0, float(z)]) for x, z in nominal_lines]
+        if not self._nominal:
+            raise ValueError("PathPlanner needs at least one nominal line")
+        if config.evaluate_vertical and len(self._nominal) < 2:
+            raise ValueError("planner.evaluate_vertical needs two nominal lines")
         # Lateral position of the workpiece's guide (tube axis) in R, from which the lines'
         # distances grow in an oblique cut; None: the cut is taken as square (the paper).
-        offsets = (
-            [abs(p[0] - nominal_guide_x) for p in self._nominal]
-            if (nominal_guide_x is not None)
-            else [0.0]
+        oblique = (
+            config.oblique_cut
+            and nominal_guide_x is not None
+            and max(abs(p[0] - nominal_guide_x) for p in self._nominal) > 1e-9
         )
-        self._guide_x = (
-            float(nominal_guide_x) if config.oblique_cut and max(offsets) > 1e-9 else None
-        )
+        self._guide_x = float(nominal_guide_x) if oblique else None
         # The silhouette model: the tube's radius and each line's side from the nominal lines
         # (they are its silhouette, so they lie one radius from the axis).
         self._silhouette = None
@@ -431,10 +433,6 @@ class PathPlanner(_HorizonPlanner):
                 )
             sides = [1.0 if p[0] > self._guide_x else -1.0 for p in self._nominal]
             self._silhouette = (p_RG, float(np.mean(radii)), sides)
-        if not self._nominal:
-            raise ValueError("PathPlanner needs at least one nominal line")
-        if config.evaluate_vertical and len(self._nominal) < 2:
-            raise ValueError("planner.evaluate_vertical needs two nominal lines")
         self._options = config.solver_options()
         self._samples = [int(i) for i in horizon_sample_indices(config.n_d, config.horizon_samples)]
         super().__init__(config.n_d, reference_path, X_WB, X_FT, interface_period_s, q_initial, ik)
@@ -681,9 +679,7 @@ class PathPlanner(_HorizonPlanner):
             elif fallback is not None and height is None:
                 result = "one-line fallback needs a two-line correction first"
             else:
-                result = self.corrections_from(
-                    measurement, times, height if fallback is not None else None
-                )
+                result = self.corrections_from(measurement, times, height)
                 recent = exposure >= measurement.exposure_time - cfg.max_measurement_age_s
                 if not isinstance(result, str) and polynomials is not None and recent:
                     weight, degree = cfg.horizon_fusion_weight, cfg.correction_poly_degree
