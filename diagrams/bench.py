@@ -20,8 +20,10 @@ callbacks it triggers):
   the Python reference its timed callbacks are subtracted there and added from the loop;
 - other: the rest (Drake's event dispatch, loggers, the measurement log), by difference.
 
-The micro-benchmarks of the camera, vision and feedforward modules are included. Results
-are printed and written to ``--out``/bench.json.
+The micro-benchmarks of the camera, vision and feedforward modules are included, and the
+bounds they set on this machine: the station alone (no loop with this plant and step runs
+faster), the rendering alone and the renderer's fixed cost (an empty scene). Results are
+printed and written to ``--out``/bench.json.
 """
 
 from __future__ import annotations
@@ -234,6 +236,45 @@ def micro_benchmarks(frames: int, rendered: tuple[Experiment, Simulator] | None 
     return out
 
 
+def bounds(loops: dict, micro: dict, camera_period_s: float) -> dict:
+    """What the measured parts allow on this machine, in s per simulated second.
+
+    station_per_sim_s: the plant and industrial controller alone (C++), a floor for every
+    loop with this plant and step; rendering_per_sim_s: the rendered loop's rendering, and
+    rendered_rest_budget_per_sim_s what real time leaves for the rest of that loop;
+    empty_render_per_sim_s: an empty scene rendered at the camera rate (the renderer's
+    fixed cost)."""
+    out = {}
+    station = [loop["parts"]["plant_controller"]["per_sim_s"] for loop in loops.values()]
+    if station:
+        out["station_per_sim_s"] = min(station)
+        out["max_real_time_factor"] = 1.0 / out["station_per_sim_s"]
+    if "rendered" in loops:
+        rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
+        out["rendering_per_sim_s"] = rendering
+        out["rendered_rest_budget_per_sim_s"] = 1.0 - rendering
+    if "empty_render_ms" in micro:
+        out["empty_render_per_sim_s"] = 1e-3 * micro["empty_render_ms"] / camera_period_s
+    return out
+
+
+def format_bounds(bounds: dict) -> list[str]:
+    lines = []
+    if "station_per_sim_s" in bounds:
+        lines.append(
+            f"floor: the station alone (plant + industrial controller) takes "
+            f"{bounds['station_per_sim_s']:.3f} s/s: no loop with this plant runs faster "
+            f"than {bounds['max_real_time_factor']:.0f}x real time"
+        )
+    if "rendering_per_sim_s" in bounds:
+        line = f"rendering alone takes {bounds['rendering_per_sim_s']:.3f} s/s"
+        if "empty_render_per_sim_s" in bounds:
+            line += f" (an empty scene {bounds['empty_render_per_sim_s']:.3f})"
+        budget = bounds["rendered_rest_budget_per_sim_s"]
+        lines.append(f"{line}; real time leaves {budget:.3f} s/s for the rest of the loop")
+    return lines
+
+
 def format_table(result: dict) -> str:
     loops = result["loops"]
     names = [name for name in LOOPS if name in loops]
@@ -259,6 +300,10 @@ def format_table(result: dict) -> str:
             for p in (loops[n]["parts"][part] for n in names)
         )
         lines.append(f"{part:<20}{cells}")
+    bound_lines = format_bounds(result.get("bounds", {}))
+    if bound_lines:
+        lines.append("")
+        lines.extend(bound_lines)
     return "\n".join(lines)
 
 
@@ -285,6 +330,8 @@ def run_bench(
             rendered = (experiment, simulator)
     if micro_frames > 0:
         result["micro"] = micro_benchmarks(micro_frames, rendered)
+    camera_period_s = load_scenario(scenario).rates.camera_period_s
+    result["bounds"] = bounds(result["loops"], result.get("micro", {}), camera_period_s)
     targets = {}
     if "rendered" in result["loops"]:
         targets["rendered_real_time"] = result["loops"]["rendered"]["real_time_factor"] >= 1.0

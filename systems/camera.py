@@ -443,9 +443,29 @@ def make_fixed_camera_scene(config: CameraConfig, X_WC: RigidTransform, workpiec
     return builder.Build(), sensor, warp
 
 
+def _render_times(diagram, sensor, frames: int) -> tuple[float, float]:
+    """Median wall and mean CPU ms per render of ``sensor`` in ``diagram`` (fresh times)."""
+    port = sensor.color_image_output_port()
+    context = diagram.CreateDefaultContext()
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    port.Eval(sensor_context)  # warm-up (a context's first render sets up the renderer)
+    wall_ms = []
+    cpu_start = time.process_time()
+    for k in range(frames):
+        # A new time invalidates the image: every Eval below renders, as in a simulation.
+        context.SetTime(DEFAULT_RATES.camera_period_s * (k + 1))
+        t0 = time.perf_counter()
+        port.Eval(sensor_context)
+        wall_ms.append(1e3 * (time.perf_counter() - t0))
+    cpu_ms = 1e3 * (time.process_time() - cpu_start) / frames
+    return float(np.median(wall_ms)), cpu_ms
+
+
 def benchmark_camera(frames: int = 10, config: CameraConfig | None = None) -> dict:
-    """Prints and returns ms/frame for rendering (floor + tube, nominal view) and for the
-    lens warp + noise. Not a test: the lead's `tiltrack bench` calls it."""
+    """Prints and returns ms/frame for rendering (floor + tube, nominal view), for rendering
+    an empty scene with the same camera (the renderer's fixed cost per frame: Drake's VTK
+    pass chain and the read-back), with the process's CPU ms of each (the CPU rasterizer
+    runs threads), and for the lens warp + noise. Not a test: `tiltrack bench` calls it."""
     from systems.reference_path import ReferencePath
     from systems.workpiece import WorkpieceConfig, build_workpiece
 
@@ -454,27 +474,28 @@ def benchmark_camera(frames: int = 10, config: CameraConfig | None = None) -> di
     workpiece = build_workpiece(WorkpieceConfig(), path, config.X_TC())
     X_WC = path.pose(0.5 * path.duration) @ config.X_TC()
     diagram, sensor, warp = make_fixed_camera_scene(config, X_WC, workpiece)
-    port = sensor.color_image_output_port()
-    context = diagram.CreateDefaultContext()
-    sensor_context = sensor.GetMyContextFromRoot(context)
-    port.Eval(sensor_context)  # warm-up (a context's first render sets up the renderer)
-    render_ms, post_ms = [], []
+    render_ms, render_cpu_ms = _render_times(diagram, sensor, frames)
+    empty, empty_sensor, _ = make_fixed_camera_scene(config, X_WC, None, floor=False)
+    empty_ms, empty_cpu_ms = _render_times(empty, empty_sensor, frames)
+    rendered = sensor.color_image_output_port().Eval(
+        sensor.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    )
+    post_ms = []
     for k in range(frames):
-        # A new time invalidates the image: every Eval below renders, as in a simulation.
-        context.SetTime(DEFAULT_RATES.camera_period_s * (k + 1))
         t0 = time.perf_counter()
-        rendered = port.Eval(sensor_context).data
-        render_ms.append(1e3 * (time.perf_counter() - t0))
-        t0 = time.perf_counter()
-        process_frame(rendered, warp, config.noise_sigma, sample_rng(config.seed, k))
+        process_frame(rendered.data, warp, config.noise_sigma, sample_rng(config.seed, k))
         post_ms.append(1e3 * (time.perf_counter() - t0))
     result = {
-        "render_ms": float(np.median(render_ms)),
+        "render_ms": render_ms,
+        "render_cpu_ms": render_cpu_ms,
+        "empty_render_ms": empty_ms,
+        "empty_render_cpu_ms": empty_cpu_ms,
         "distort_noise_ms": float(np.median(post_ms)),
     }
     w, h = warp.render_size
     print(
-        f"camera: render {result['render_ms']:.1f} ms/frame ({w}x{h}), "
+        f"camera: render {render_ms:.1f} ms/frame ({w}x{h}; {render_cpu_ms:.1f} ms CPU), "
+        f"empty scene {empty_ms:.1f} ms ({empty_cpu_ms:.1f} ms CPU), "
         f"lens distortion + noise {result['distort_noise_ms']:.1f} ms/frame"
     )
     return result

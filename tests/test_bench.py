@@ -5,6 +5,7 @@ import json
 import pytest
 
 from diagrams import bench
+from diagrams.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +60,23 @@ def test_micro_benchmarks_are_included(result):
     micro = result["micro"]
     for key in ("render_ms", "distort_noise_ms", "feedforward_step_ms", "vision_ms"):
         assert micro[key] > 0.0, key
+    for key in ("render_cpu_ms", "empty_render_ms", "empty_render_cpu_ms"):
+        assert micro[key] > 0.0, key
+
+
+def test_bounds_follow_from_the_measured_parts(result):
+    bounds, loops = result["bounds"], result["loops"]
+    station = min(loop["parts"]["plant_controller"]["per_sim_s"] for loop in loops.values())
+    assert bounds["station_per_sim_s"] == pytest.approx(station)
+    assert bounds["max_real_time_factor"] == pytest.approx(1.0 / station)
+    # The station runs inside every loop: no loop can be faster than it alone.
+    for loop in loops.values():
+        assert loop["real_time_factor"] <= bounds["max_real_time_factor"]
+    rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
+    assert bounds["rendered_rest_budget_per_sim_s"] == pytest.approx(1.0 - rendering)
+    period_ms = 1e3 * load_scenario(result["scenario"]).rates.camera_period_s
+    empty_ms = result["micro"]["empty_render_ms"]
+    assert bounds["empty_render_per_sim_s"] == pytest.approx(empty_ms / period_ms)
 
 
 def test_bad_arguments_exit_2(tmp_path):
