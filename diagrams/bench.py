@@ -9,8 +9,12 @@ Parts, in seconds per simulated second (exclusive: a callback's time excludes th
 callbacks it triggers):
 
 - rendering: the camera sampler's update apart from the lens and noise (it evaluates the
-  RgbdSensor's image, i.e. renders);
-- distortion_noise: `systems.camera.process_frame`;
+  RgbdSensor's image, i.e. renders); with the render process (`camera.render_process`,
+  the default) the time the loop spends in the sampler: sending the joints and waiting
+  for what the overlap did not hide. The child's own render and lens + noise time are
+  reported beside (``render_process``);
+- distortion_noise: `systems.camera.process_frame` in the loop's process (zero with the
+  render process: it runs in the child);
 - vision: the vision system, or the geometric sensor (projection + the vision's fit);
 - planner: the planner's plan cache and update (corrections, IK over the horizon);
 - feedforward: the feedforward controller's update;
@@ -95,11 +99,14 @@ def _timed_callbacks() -> list[tuple[object, str, str]]:
     from systems.geometric_sensor import GeometricLineSensor
     from systems.industrial_controller import IndustrialController
     from systems.path_planner import _HorizonPlanner
+    from systems.render_process import ProcessCameraSampler
     from systems.vision import VisionSystem
 
     return [
         (CameraSampler, "_update", "rendering"),
         (CameraSampler, "_output", "rendering"),
+        (ProcessCameraSampler, "_update", "rendering"),
+        (ProcessCameraSampler, "_output", "rendering"),
         (camera, "process_frame", "distortion_noise"),
         (VisionSystem, "_update", "vision"),
         (VisionSystem, "_output", "vision"),
@@ -141,6 +148,9 @@ def _simulate(experiment: Experiment, duration: float) -> tuple[float, Simulator
     context = simulator.get_mutable_context()
     experiment.station.set_initial_positions(context, experiment.q_initial)
     simulator.Initialize()
+    renderer = getattr(experiment.camera_sampler, "render_process", None)
+    if renderer is not None:
+        renderer.wait_ready()  # its start-up overlaps the build; it is not loop time
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
     return time.perf_counter() - start, simulator
@@ -215,6 +225,15 @@ def bench_loop(
         "parts": parts,
         "calls": calls,
     }
+    renderer = getattr(experiment.camera_sampler, "render_process", None)
+    if renderer is not None:
+        times = renderer.times
+        result["render_process"] = {
+            "frames": times.frames,
+            "render_per_sim_s": times.render_s / duration,
+            "lens_noise_per_sim_s": times.lens_noise_s / duration,
+            "wait_per_sim_s": times.wait_s / duration,
+        }
     return result, experiment, simulator
 
 
@@ -240,8 +259,9 @@ def bounds(loops: dict, micro: dict, camera_period_s: float) -> dict:
     """What the measured parts allow on this machine, in s per simulated second.
 
     station_per_sim_s: the plant and industrial controller alone (C++), a floor for every
-    loop with this plant and step; rendering_per_sim_s: the rendered loop's rendering, and
-    rendered_rest_budget_per_sim_s what real time leaves for the rest of that loop;
+    loop with this plant and step; rendering_per_sim_s: the rendered loop's rendering (with
+    the render process: its render, lens and noise), and rendered_rest_budget_per_sim_s
+    what real time leaves for the rest of that loop;
     empty_render_per_sim_s: an empty scene rendered at the camera rate (the renderer's
     fixed cost)."""
     out = {}
@@ -250,7 +270,11 @@ def bounds(loops: dict, micro: dict, camera_period_s: float) -> dict:
         out["station_per_sim_s"] = min(station)
         out["max_real_time_factor"] = 1.0 / out["station_per_sim_s"]
     if "rendered" in loops:
-        rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
+        child = loops["rendered"].get("render_process")
+        if child:  # the child's render, lens and noise: in series with the vision
+            rendering = child["render_per_sim_s"] + child["lens_noise_per_sim_s"]
+        else:
+            rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
         out["rendering_per_sim_s"] = rendering
         out["rendered_rest_budget_per_sim_s"] = 1.0 - rendering
     if "empty_render_ms" in micro:
@@ -300,6 +324,14 @@ def format_table(result: dict) -> str:
             for p in (loops[n]["parts"][part] for n in names)
         )
         lines.append(f"{part:<20}{cells}")
+    for name in names:
+        child = loops[name].get("render_process")
+        if child:
+            lines.append(
+                f"{name}: the render process rendered {child['render_per_sim_s']:.3f} and warped "
+                f"+ added noise {child['lens_noise_per_sim_s']:.3f} s/s beside the loop, which "
+                f"waited {child['wait_per_sim_s']:.3f} s/s for its images"
+            )
     bound_lines = format_bounds(result.get("bounds", {}))
     if bound_lines:
         lines.append("")
@@ -323,13 +355,17 @@ def run_bench(
         "loops": {},
     }
     rendered = None
+    experiments = []
     for loop in loops:
         print(f"[bench] {loop} loop: {duration:g} s simulated ...", file=sys.stderr, flush=True)
         result["loops"][loop], experiment, simulator = bench_loop(scenario, loop, method, duration)
+        experiments.append(experiment)
         if loop == "rendered" and experiment.sensor is not None:
             rendered = (experiment, simulator)
     if micro_frames > 0:
         result["micro"] = micro_benchmarks(micro_frames, rendered)
+    for experiment in experiments:
+        experiment.close()
     camera_period_s = load_scenario(scenario).rates.camera_period_s
     result["bounds"] = bounds(result["loops"], result.get("micro", {}), camera_period_s)
     targets = {}

@@ -16,7 +16,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
-from diagrams.scenario import Scenario
+from diagrams.scenario import Scenario, dump_scenario
 from diagrams.station import Station, make_station
 from systems.camera import CameraSampler, identified_camera_model
 from systems.feedforward import FeedforwardController, load_feedforward_parameters
@@ -26,6 +26,7 @@ from systems.measurement_log import MeasurementLogger
 from systems.path_planner import NoSensorPlanner, PathPlanner
 from systems.pd_servo import PdVisualServo
 from systems.reference_path import ReferencePath, check_reachable
+from systems.render_process import ProcessCameraSampler
 from systems.vision import VisionSystem
 from systems.workpiece import Workpiece, build_workpiece
 
@@ -40,7 +41,7 @@ class Experiment:
     reference_path: ReferencePath
     workpiece: Workpiece
     sensor: LeafSystem | None
-    camera_sampler: CameraSampler | None
+    camera_sampler: CameraSampler | ProcessCameraSampler | None
     planner: LeafSystem
     feedforward: LeafSystem
     state_log: VectorLogSink
@@ -48,6 +49,15 @@ class Experiment:
     correction_log: VectorLogSink
     measurement_log: MeasurementLogger | None
     q_initial: np.ndarray
+
+    def close(self) -> None:
+        """Stop the camera's render process, if any (again: no effect)."""
+        if isinstance(self.camera_sampler, ProcessCameraSampler):
+            self.camera_sampler.close()
+
+
+# What the render process builds: the station's scene and camera (systems/render_process.py).
+CAMERA_SCENE_FACTORY = "diagrams.station:CameraScene.from_yaml"
 
 
 def uses_sensor(method: str) -> bool:
@@ -78,7 +88,8 @@ def build_experiment(
     station = make_station(
         scenario,
         workpiece=workpiece,
-        with_camera=rendered,
+        # With a render process the camera lives there (`CameraScene`), not in this station.
+        with_camera=rendered and not scenario.camera.render_process,
         meshcat=meshcat,
         asset_dir=asset_dir,
         q_nominal=q_initial,
@@ -95,12 +106,18 @@ def build_experiment(
         noise_seed = scenario.simulation.seed + scenario.camera.seed
         if rendered:
             camera = dataclasses.replace(scenario.camera, seed=noise_seed)
-            sampler = builder.AddNamedSystem(
-                "camera_sampler", CameraSampler(camera, rates.camera_period_s)
-            )
-            builder.Connect(
-                station.diagram.GetOutputPort("color_image"), sampler.GetInputPort("color_image")
-            )
+            if camera.render_process:
+                sampler = ProcessCameraSampler(
+                    camera, rates.camera_period_s, CAMERA_SCENE_FACTORY, (dump_scenario(scenario),)
+                )
+            else:
+                sampler = CameraSampler(camera, rates.camera_period_s)
+            builder.AddNamedSystem("camera_sampler", sampler)
+            if sampler.HasInputPort("color_image"):
+                builder.Connect(
+                    station.diagram.GetOutputPort("color_image"),
+                    sampler.GetInputPort("color_image"),
+                )
             builder.Connect(station.diagram.GetOutputPort("state"), sampler.GetInputPort("state"))
             sensor = builder.AddNamedSystem(
                 "vision",

@@ -84,7 +84,30 @@ def run(
     asset_dir = out_path / "assets" if out_path is not None else None
 
     experiment = build_experiment(scenario, meshcat=meshcat, asset_dir=asset_dir)
+    try:
+        result = _simulate(experiment, out_path, meshcat, progress)
+    finally:
+        experiment.close()
+    result.metrics["wall_time_s"] = float(time.perf_counter() - wall_start)
+    stopped_reason = result.stopped_reason
 
+    if meshcat is not None:
+        draw_run_paths(meshcat, experiment, result.signals)
+        if scenario.visualization.record_html:
+            meshcat.StopRecording()
+            meshcat.PublishRecording()
+    if out_path is not None:
+        write_outputs(result, meshcat, plots)
+    if stopped_reason is not None:
+        print(f"[tiltrack] run stopped: {stopped_reason}", file=sys.stderr)
+    return result
+
+
+def _simulate(
+    experiment: Experiment, out_path: Path | None, meshcat: Meshcat | None, progress: bool
+) -> RunResult:
+    """Simulate the built experiment in chunks (progress, line-lost check) and evaluate it."""
+    scenario = experiment.scenario
     simulator = Simulator(experiment.diagram)
     context = simulator.get_mutable_context()
     experiment.station.set_initial_positions(context, experiment.q_initial)
@@ -119,18 +142,7 @@ def run(
     result.signals = evaluate(experiment, context)
     result.metrics = result.signals.pop("metrics")
     result.metrics["sim_time_s"] = float(context.get_time())
-    result.metrics["wall_time_s"] = float(time.perf_counter() - wall_start)
     result.metrics["stopped_reason"] = stopped_reason
-
-    if meshcat is not None:
-        draw_run_paths(meshcat, experiment, result.signals)
-        if scenario.visualization.record_html:
-            meshcat.StopRecording()
-            meshcat.PublishRecording()
-    if out_path is not None:
-        write_outputs(result, meshcat, plots)
-    if stopped_reason is not None:
-        print(f"[tiltrack] run stopped: {stopped_reason}", file=sys.stderr)
     return result
 
 

@@ -8,6 +8,7 @@ exposure time (+ jitter). Vision never sees the true lens: it loads
 `CameraConfig.calibration_file`, identified by systems/calibration.py.
 """
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,6 +93,9 @@ class CameraConfig:
     renderer_name: str = "vtk"
     # Render at this factor and average down (anti-aliasing, like a pixel's area).
     supersample: int = 1
+    # Render, warp and add the noise in a child process beside the simulation (the same
+    # images; systems/render_process.py), or in the simulation's thread (false).
+    render_process: bool = True
 
     def validate(self, prefix: str = "camera") -> None:
         self.intrinsics.validate(f"{prefix}.intrinsics")
@@ -363,6 +367,22 @@ def initial_stamped_image(model: CameraModel) -> StampedImage:
     )
 
 
+def stamp_frame(
+    config: CameraConfig, period_s: float, t: float, x: np.ndarray, rgb: np.ndarray | None
+) -> StampedImage:
+    """The frame sampled at t = k·period: stamp t + jitter_k (stream (seed, k)), q_a and v_a
+    at t from the state x = (q, v), and ``rgb`` (None: still to be rendered)."""
+    index = round(t / period_s)
+    jitter = exposure_jitter(config.seed, index, config.exposure_jitter_s)
+    return StampedImage(
+        exposure_time=t + jitter,
+        rgb=rgb,
+        q_a=np.array(x[:NUM_JOINTS]),
+        v_a=np.array(x[NUM_JOINTS:]),
+        sequence=index,
+    )
+
+
 class CameraSampler(LeafSystem):
     """Zero-order hold of the camera at ``period_s``: lens, noise, exposure stamp.
 
@@ -400,19 +420,12 @@ class CameraSampler(LeafSystem):
 
     def _update(self, context, state) -> None:
         t = context.get_time()
-        index = round(t / self._period)
-        rng = sample_rng(self._config.seed, index)
-        jitter = exposure_jitter(self._config.seed, index, self._config.exposure_jitter_s)
-        image = self.GetInputPort("color_image").Eval(context)
-        rgb = process_frame(image.data, self._warp, self._config.noise_sigma, rng)
         x = self.GetInputPort("state").Eval(context)
-        value = StampedImage(
-            exposure_time=t + jitter,
-            rgb=rgb,
-            q_a=np.array(x[:NUM_JOINTS]),
-            v_a=np.array(x[NUM_JOINTS:]),
-            sequence=index,
-        )
+        frame = stamp_frame(self._config, self._period, t, x, rgb=None)
+        image = self.GetInputPort("color_image").Eval(context)
+        rng = sample_rng(self._config.seed, frame.sequence)
+        rgb = process_frame(image.data, self._warp, self._config.noise_sigma, rng)
+        value = dataclasses.replace(frame, rgb=rgb)
         state.get_mutable_abstract_state(self._state_index).set_value(value)
 
     def _output(self, context, output) -> None:

@@ -130,7 +130,7 @@ class StampedImage(ImmutableValue):
     """
 
     exposure_time: float
-    rgb: np.ndarray  # HxWx3 uint8
+    rgb: np.ndarray | None  # HxWx3 uint8; None: in a render process's hands (render_process.py)
     q_a: np.ndarray
     v_a: np.ndarray
     sequence: int = 0

@@ -41,8 +41,15 @@ def test_shares_sum_to_one(result):
 
 def test_parts_are_measured_where_they_run(result):
     rendered, geometric = result["loops"]["rendered"], result["loops"]["geometric"]
-    for part in ("rendering", "distortion_noise", "vision", "planner", "plant_controller"):
+    for part in ("rendering", "vision", "planner", "plant_controller"):
         assert rendered["parts"][part]["per_sim_s"] > 0.0, part
+    # The default camera renders, warps and adds noise in its render process.
+    assert rendered["parts"]["distortion_noise"]["per_sim_s"] == 0.0
+    child = rendered["render_process"]
+    assert child["frames"] >= 3
+    assert child["render_per_sim_s"] > 0.0 and child["lens_noise_per_sim_s"] > 0.0
+    assert 0.0 < child["wait_per_sim_s"] <= rendered["parts"]["rendering"]["per_sim_s"]
+    assert "render_process" not in geometric
     assert geometric["parts"]["rendering"]["per_sim_s"] == 0.0
     assert geometric["parts"]["distortion_noise"]["per_sim_s"] == 0.0
     assert geometric["parts"]["vision"]["per_sim_s"] > 0.0
@@ -72,7 +79,9 @@ def test_bounds_follow_from_the_measured_parts(result):
     # The station runs inside every loop: no loop can be faster than it alone.
     for loop in loops.values():
         assert loop["real_time_factor"] <= bounds["max_real_time_factor"]
-    rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
+    child = loops["rendered"]["render_process"]
+    rendering = child["render_per_sim_s"] + child["lens_noise_per_sim_s"]
+    assert bounds["rendering_per_sim_s"] == pytest.approx(rendering)
     assert bounds["rendered_rest_budget_per_sim_s"] == pytest.approx(1.0 - rendering)
     period_ms = 1e3 * load_scenario(result["scenario"]).rates.camera_period_s
     empty_ms = result["micro"]["empty_render_ms"]
