@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from systems.interfaces import ImmutableValue
-from systems.planner_math import horner_eval
+from systems.planner_math import horner_eval, padded_columns
 
 
 @dataclass(frozen=True)
@@ -37,16 +37,11 @@ class CorrectionPolynomials(ImmutableValue):
 
     @functools.cached_property
     def _columns(self) -> tuple[np.ndarray, np.ndarray]:
-        """The coefficients of x_d and z_d and of their derivatives as columns (leading
-        zeros to a common length; a constant's derivative is 0) for `horner_eval`."""
-        coeffs = [np.asarray(c, dtype=float) for c in (self.coeffs_x, self.coeffs_z)]
-        derivs = [np.polyder(c) if len(c) > 1 else np.zeros(1) for c in coeffs]
-
-        def columns(cs):
-            m = max(len(c) for c in cs)
-            return np.column_stack([np.concatenate([np.zeros(m - len(c)), c]) for c in cs])
-
-        return columns(coeffs), columns(derivs)
+        """The coefficients of x_d and z_d, and of their derivatives, as `horner_eval`'s
+        columns."""
+        coeffs = (self.coeffs_x, self.coeffs_z)
+        derivs = [np.polyder(np.asarray(c, dtype=float)) for c in coeffs]
+        return padded_columns(coeffs), padded_columns(derivs)
 
     def _tau(self, times):
         times = np.atleast_1d(np.asarray(times, dtype=float))
@@ -56,15 +51,13 @@ class CorrectionPolynomials(ImmutableValue):
     def rates(self, times) -> np.ndarray:
         """d/dt of (x_d, z_d) at ``times`` (inside the fitted times; the end slope outside)."""
         _, _, tau = self._tau(times)
-        tau2 = np.repeat(tau[:, None], 2, axis=1)
-        return horner_eval(self._columns[1], tau2) / self.scale
+        return horner_eval(self._columns[1], tau[:, None]) / self.scale
 
     def evaluate(self, times) -> np.ndarray:
         times, clipped, tau = self._tau(times)
         dtau = (times - clipped) / self.scale
-        tau2 = np.repeat(tau[:, None], 2, axis=1)
         c, d = self._columns
-        return horner_eval(c, tau2) + horner_eval(d, tau2) * dtau[:, None]
+        return horner_eval(c, tau[:, None]) + horner_eval(d, tau[:, None]) * dtau[:, None]
 
 
 def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPolynomials:
@@ -82,7 +75,7 @@ def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPol
     # Both columns in one least-squares solve (np.polyfit of a 2-D y).
     c = np.polyfit(tau, corrections, deg) if deg > 0 else corrections.mean(axis=0)[None, :]
     cx, cz = c[:, 0].copy(), c[:, 1].copy()
-    fitted = horner_eval(c, np.repeat(tau[:, None], 2, axis=1))
+    fitted = horner_eval(c, tau[:, None])
     return CorrectionPolynomials(
         t0=t0,
         scale=scale,

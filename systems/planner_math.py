@@ -315,18 +315,26 @@ def _nominal_start_batch(R: np.ndarray, t: np.ndarray, p_RN: np.ndarray):
     return p_CN[:, 0] / safe, p_CN[:, 1] / safe, z
 
 
-def horner_columns(polys) -> np.ndarray:
-    """Columns [xi of each line, dxi/deta of each line] of the lines' polynomials (leading
-    zeros to a common length): `horner_eval` at (eta, eta) gives each line's ``xi`` and
-    ``dxi_deta`` at once, with np.polyval's order of operations."""
-    pairs = [p._scalar_coefficients for p in polys]
-    cs = [c for c, _ in pairs] + [d if d else (0.0,) for _, d in pairs]
+def padded_columns(coefficients) -> np.ndarray:
+    """Polynomial coefficients (highest power first) as the columns of one array for
+    `horner_eval`: leading zeros to a common length, an empty one (a constant's
+    derivative) as 0."""
+    cs = [tuple(map(float, c)) or (0.0,) for c in coefficients]
     m = max(len(c) for c in cs)
     return np.array([(0.0,) * (m - len(c)) + c for c in cs]).T
 
 
+def horner_columns(polys) -> np.ndarray:
+    """Columns [xi of each line, dxi/deta of each line] of the lines' polynomials:
+    `horner_eval` at (eta, eta) gives each line's ``xi`` and ``dxi_deta`` at once, with
+    np.polyval's order of operations."""
+    pairs = [p._scalar_coefficients for p in polys]
+    return padded_columns([c for c, _ in pairs] + [d for _, d in pairs])
+
+
 def horner_eval(columns: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """x (N, lines) -> each column's polynomial at its line's x, as np.polyval computes it."""
+    """x (N, columns), or (N, 1) for all -> each column's polynomial at its x, as
+    np.polyval computes it."""
     y = np.zeros_like(x)
     for c in columns:
         y = y * x + c
@@ -566,7 +574,7 @@ def solve_one_line_batch(
         R0, R1, R2, t_y, t_z, z_n, J_R, J0 = constants.of(rows)
         xi, eta, z = U[:, 0:1], U[:, 1:2], U[:, 2:3]
         d = xi * R0 + eta * R1 + R2
-        fv = horner_eval(f, np.concatenate([eta, eta], axis=1))  # f(eta), f'(eta)
+        fv = horner_eval(f, eta)  # f(eta), f'(eta)
         r = np.empty((len(rows), 3))
         r[:, 0] = xi[:, 0] - fv[:, 0]  # (5)
         r[:, 1] = d[:, 1] * z[:, 0] + t_y  # (8)
