@@ -62,12 +62,7 @@ from systems.correction_horizon import (
     horizon_sample_indices,
 )
 from systems.interfaces import NUM_JOINTS, ImmutableValue, LineMeasurement, empty_measurement
-from systems.nominal_lines import (
-    oblique_nominal_lines,
-    oblique_nominal_lines_batch,
-    silhouette_nominal_lines,
-    silhouette_nominal_lines_batch,
-)
+from systems.nominal_lines import oblique_nominal_lines_batch, silhouette_nominal_lines_batch
 from systems.planner_math import (
     CorrectionResult,
     SolverOptions,
@@ -323,56 +318,58 @@ class _HorizonPlanner(LeafSystem):
     def _compute(self, context, state, k: int):
         raise NotImplementedError
 
-    def _joint_horizon(self, times, corrections, state, k):
-        """X_WD = X_WR · Trans(x_d, 0, z_d) and q_d by the IK, each step seeded by the last.
-
-        Returns (q_d, X_WD of the current step, IK failures, solved per step)."""
-        if state.step == k - 1 and state.step >= 0:
-            seed = state.q_d[min(1, self._n_d)]
-        else:
-            seed = state.q_d[0]
-        corrections = np.asarray(corrections, dtype=float)
-        if self._flange_ik and self._continues(times, corrections, state, k):
-            # The previous plan's steps 1 .. n_d again (same poses, and its own q_d[1] as
-            # the seed of the first: the same chain), only the new last step is solved.
-            M_WD = self._path.pose_matrices(times[[0, -1]])
-            M_WD[:, :3, 3] += (
-                M_WD[:, :3, 0] * corrections[[0, -1], :1]
-                + M_WD[:, :3, 2] * corrections[[0, -1], 1:]
-            )
-            M_BF = self._M_BW @ M_WD[1:] @ self._M_TF
-            q_last, solved_last = kinematics.solve_flange_ik_chain(
-                M_BF[:, :3, :3], M_BF[:, :3, 3], state.q_d[-1]
-            )
-            q = np.vstack([state.q_d[1:], q_last])
-            solved = np.concatenate([state.ik_solved[1:], solved_last])
-            return q, RigidTransform(M_WD[0]), len(solved) - int(np.count_nonzero(solved)), solved
+    def _desired_poses(self, times, corrections) -> np.ndarray:
+        """X_WD = X_WR · Trans(x_d, 0, z_d) of each step, as 4x4 matrices."""
         M_WD = self._path.pose_matrices(times)
         M_WD[:, :3, 3] += M_WD[:, :3, 0] * corrections[:, :1] + M_WD[:, :3, 2] * corrections[:, 1:]
-        X_WD0 = RigidTransform(M_WD[0])
-        if self._flange_ik:
-            # The whole horizon in one batch; an unsolvable step holds the previous q.
-            M_BF = self._M_BW @ M_WD @ self._M_TF
-            q, solved = kinematics.solve_flange_ik_chain(M_BF[:, :3, :3], M_BF[:, :3, 3], seed)
-            return q, X_WD0, len(solved) - int(np.count_nonzero(solved)), solved
-        q = np.empty((len(times), NUM_JOINTS))
-        solved = np.ones(len(times), dtype=bool)
+        return M_WD
+
+    def _flange_chain(self, M_WD, seed):
+        """The default IK of the poses M_WD in one batch: (q, solved per pose)."""
+        M_BF = self._M_BW @ M_WD @ self._M_TF
+        return kinematics.solve_flange_ik_chain(M_BF[:, :3, :3], M_BF[:, :3, 3], seed)
+
+    def _ik_chain(self, M_WD, seed):
+        """A given IK pose by pose, each seeded by the last: (q, solved per pose)."""
+        q = np.empty((len(M_WD), NUM_JOINTS))
+        solved = np.ones(len(M_WD), dtype=bool)
         for i, M in enumerate(M_WD):
             try:
                 seed = np.asarray(self._ik(self._X_BW @ RigidTransform(M), seed), dtype=float)
             except self._ik_error_types:
                 solved[i] = False  # hold the previous joint positions
             q[i] = seed
-        return q, X_WD0, len(solved) - int(np.count_nonzero(solved)), solved
+        return q, solved
+
+    def _joint_horizon(self, times, corrections, state, k):
+        """X_WD and q_d by the IK, each step seeded by the last.
+
+        Returns (q_d, X_WD of the current step, IK failures, solved per step)."""
+        corrections = np.asarray(corrections, dtype=float)
+        follows = state.step == k - 1 and state.step >= 0
+        if self._flange_ik and follows and self._shifted(times, corrections, state):
+            # The previous plan's steps 1 .. n_d again (same poses, and its own q_d[1] as
+            # the seed of the first: the same chain), only the new last step is solved.
+            M_WD = self._desired_poses(times[[0, -1]], corrections[[0, -1]])
+            q_last, solved_last = self._flange_chain(M_WD[1:], state.q_d[-1])
+            q = np.vstack([state.q_d[1:], q_last])
+            solved = np.concatenate([state.ik_solved[1:], solved_last])
+        else:
+            M_WD = self._desired_poses(times, corrections)
+            seed = state.q_d[min(1, self._n_d)] if follows else state.q_d[0]
+            # The whole horizon; an unsolvable step holds the previous q.
+            chain = self._flange_chain if self._flange_ik else self._ik_chain
+            q, solved = chain(M_WD, seed)
+        failures = len(solved) - int(np.count_nonzero(solved))
+        return q, RigidTransform(M_WD[0]), failures, solved
 
     @staticmethod
-    def _continues(times, corrections, state, k) -> bool:
-        """Whether steps 0 .. n_d - 1 of this plan are the previous plan's 1 .. n_d (same
-        times and corrections: between two measurements the horizon only shifts)."""
+    def _shifted(times, corrections, state) -> bool:
+        """Whether steps 0 .. n_d - 1 of this plan, which follows ``state``, are the previous
+        plan's 1 .. n_d (same times and corrections: between two measurements the horizon
+        only shifts)."""
         return (
-            state.step == k - 1
-            and state.step >= 0
-            and state.ik_solved is not None
+            state.ik_solved is not None
             and len(times) > 1
             and np.array_equal(times[:-1], state.times[1:])
             and np.array_equal(corrections[:-1], state.corrections[1:])
@@ -443,51 +440,18 @@ class PathPlanner(_HorizonPlanner):
 
     # -- corrections from one measurement -------------------------------------------------
 
-    def solve(
-        self,
-        measurement: LineMeasurement,
-        X_WR: RigidTransform,
-        heading_slope: float = 0.0,
-        vertical_slope: float = 0.0,
-        axis_offset=None,
-        held_z: float | None = None,
-    ) -> CorrectionResult | str:
-        """The correction of one reference pose from one measurement, or why there is none.
-
-        ``heading_slope``, ``vertical_slope``: dx_d/ds and dz_d/ds of the line against the
-        reference path; ``axis_offset``: the estimated (x_d, z_d). None / 0: the nominal
-        lines as given (the paper's rigid points). ``held_z``: in two-line mode with one
-        valid line (`fallback_line`), x_d from that line at this height (the one-line
-        fallback); None: both lines or none.
-        """
+    def solve(self, measurement: LineMeasurement, X_WR: RigidTransform) -> CorrectionResult | str:
+        """The correction of one reference pose from one measurement with the nominal lines
+        as given (the paper's rigid points), or why there is none."""
         lines = measurement.lines
         X_RC = X_WR.inverse() @ measurement.X_WC
-        nominal = self._nominal
-        if self._silhouette is not None and axis_offset is not None:
-            p_RG, radius, sides = self._silhouette
-            nominal = silhouette_nominal_lines(
-                p_RG,
-                radius,
-                sides,
-                X_RC.translation(),
-                heading_slope,
-                vertical_slope if self._config.evaluate_vertical else 0.0,
-                axis_offset,
-            )
-        elif heading_slope and self._guide_x is not None:
-            nominal = oblique_nominal_lines(nominal, self._guide_x, heading_slope)
         if self._config.evaluate_vertical:
-            j = self.fallback_line(measurement) if held_z is not None else None
-            if j is not None:
-                p_RN = np.asarray(nominal[j], dtype=float) + np.array([0.0, 0.0, held_z])
-                result = solve_one_line(X_RC, lines[j].polynomial, p_RN, self._options)
-                return replace(result, z_d=float(held_z)) if result.ok else result
             if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
                 return "two-line mode needs both lines valid"
             return solve_two_lines(
-                X_RC, lines[0].polynomial, lines[1].polynomial, *nominal[:2], self._options
+                X_RC, lines[0].polynomial, lines[1].polynomial, *self._nominal[:2], self._options
             )
-        for line, p_RN in zip(lines, nominal, strict=False):
+        for line, p_RN in zip(lines, self._nominal, strict=False):
             if line.valid and line.polynomial is not None:
                 return solve_one_line(X_RC, line.polynomial, p_RN, self._options)
         return "no valid line"
@@ -499,13 +463,18 @@ class PathPlanner(_HorizonPlanner):
         heading_slopes=None,
         vertical_slopes=None,
         axis_offsets=None,
-        held_z=None,
+        fallback: tuple[int, np.ndarray] | None = None,
     ) -> list[np.ndarray | str]:
-        """`solve` of N horizon steps at once, with the camera poses M_RC (N, 4, 4) in their
-        reference frames; per step the correction (x_d, z_d) or why there is none
-        (including a correction beyond max_correction_m). Slopes, offsets and held
-        heights (N,), (N, 2), (N,) as in `solve` (None: the nominal lines as given; no
-        one-line fallback)."""
+        """The corrections of N horizon steps, with the camera poses M_RC (N, 4, 4) in
+        their reference frames; per step (x_d, z_d) or why there is none (including a
+        correction beyond max_correction_m).
+
+        ``heading_slopes``, ``vertical_slopes`` (N,): dx_d/ds and dz_d/ds of the line
+        against the reference path, ``axis_offsets`` (N, 2): the estimated (x_d, z_d), for
+        the oblique or silhouette cut's nominal lines; None: the nominal lines as given.
+        ``fallback``: (line, z_d per step), the one-line fallback: x_d from that line at
+        the held heights, eq. (5), (8), (12); None: both lines (two-line mode) or the
+        first valid one."""
         lines = measurement.lines
         n = len(M_RC)
         if n == 0:
@@ -521,12 +490,12 @@ class PathPlanner(_HorizonPlanner):
             nominal = oblique_nominal_lines_batch(nominal, self._guide_x, heading_slopes)
         else:
             nominal = np.broadcast_to(nominal, (n, *nominal.shape))
-        fallback = self.fallback_line(measurement) if held_z is not None else None
         if fallback is not None:
+            j, held_z = fallback
             held_z = np.asarray(held_z, dtype=float).reshape(n)
-            p_RN = nominal[:, fallback].copy()
+            p_RN = nominal[:, j].copy()
             p_RN[:, 2] += held_z
-            out = solve_one_line_batch(M_RC, lines[fallback].polynomial, p_RN, self._options)
+            out = solve_one_line_batch(M_RC, lines[j].polynomial, p_RN, self._options)
             out = replace(out, z_d=np.where(out.ok, held_z, out.z_d))
         elif self._config.evaluate_vertical:
             if len(lines) < 2 or not (lines[0].valid and lines[1].valid):
@@ -585,22 +554,23 @@ class PathPlanner(_HorizonPlanner):
         self,
         measurement: LineMeasurement,
         times: np.ndarray,
-        height: CorrectionPolynomials | None = None,
+        fallback: tuple[int, CorrectionPolynomials] | None = None,
     ) -> CorrectionPolynomials | str:
         """The paper's horizon trick: solve a few steps, fit polynomials in time.
 
         All steps are solved in one batch (cheaper than the samples and the bisection's
         steps one after the other); the samples and the steps the bisection for the end
         of the visible part visits are read from it, and only those enter the fit.
-        ``height``: the last two-line correction, for the one-line fallback of a
-        measurement with one valid line (`fallback_line`); None: no fallback.
+        ``fallback``: (line, last two-line correction), the one-line fallback of a
+        measurement with one valid line (`fallback_line`) at the held height; None: none.
         """
         M_RC = relative_poses(self._path.pose_matrices(times), measurement.X_WC.GetAsMatrix4())
         samples = self._samples
         held = None
-        if height is not None and self.fallback_line(measurement) is not None:
-            held = self.held_heights(height, times)
-        solved = self.solve_steps(measurement, M_RC, held_z=held)
+        if fallback is not None:
+            j, height = fallback
+            held = (j, self.held_heights(height, times))
+        solved = self.solve_steps(measurement, M_RC, fallback=held)
         cache: dict[int, np.ndarray | str] = {i: solved[i] for i in samples}
         ok = [i for i in samples if not isinstance(cache[i], str)]
         if not ok:
@@ -637,7 +607,7 @@ class PathPlanner(_HorizonPlanner):
             slopes[:, 0],
             slopes[:, 1],
             offsets,
-            None if held is None else held[good_steps],
+            None if held is None else (held[0], held[1][good_steps]),
         )
         refined_steps = [
             i for i, r in zip(good_steps, refined, strict=True) if not isinstance(r, str)
@@ -679,7 +649,8 @@ class PathPlanner(_HorizonPlanner):
             elif fallback is not None and height is None:
                 result = "one-line fallback needs a two-line correction first"
             else:
-                result = self.corrections_from(measurement, times, height)
+                held = None if fallback is None else (fallback, height)
+                result = self.corrections_from(measurement, times, held)
                 recent = exposure >= measurement.exposure_time - cfg.max_measurement_age_s
                 if not isinstance(result, str) and polynomials is not None and recent:
                     weight, degree = cfg.horizon_fusion_weight, cfg.correction_poly_degree

@@ -24,6 +24,7 @@ from systems.interfaces import (
     LinePolynomial,
     empty_measurement,
 )
+from systems.nominal_lines import oblique_nominal_lines, silhouette_nominal_lines
 from systems.path_planner import (
     FADING,
     REFERENCE,
@@ -33,7 +34,7 @@ from systems.path_planner import (
     PlannerConfig,
     rate_limit_chain,
 )
-from systems.planner_math import relative_poses
+from systems.planner_math import relative_poses, solve_one_line, solve_two_lines
 from systems.rates import RatesConfig
 from systems.reference_path import ReferencePath, ReferencePathConfig, default_seed
 
@@ -229,6 +230,21 @@ def test_rate_limit_chain():
     np.testing.assert_allclose(out[:, 1], [-0.002] * 5)
 
 
+def every_step_as_batched(planner, m, times):
+    """`corrections_every_step` (scalar solves; NaN where none) and which steps it solved,
+    checked against all steps solved at once (`solve_steps`): the same steps fail, the
+    others agree to 1e-12 m."""
+    every = planner.corrections_every_step(m, times)
+    ok = np.all(np.isfinite(every), axis=1)
+    M_RC = relative_poses(PATH.pose_matrices(times), m.X_WC.GetAsMatrix4())
+    batch = planner.solve_steps(m, M_RC)
+    assert [isinstance(b, str) for b in batch] == list(~ok)
+    np.testing.assert_allclose(
+        np.array([b for b in batch if not isinstance(b, str)]), every[ok], rtol=0, atol=1e-12
+    )
+    return every, ok
+
+
 @pytest.mark.parametrize("two_lines", [False, True])
 def test_horizon_polynomials_match_solving_every_step(two_lines):
     """The paper's trick (few solves + polynomials in time) vs solving all n_d + 1 steps.
@@ -250,15 +266,7 @@ def test_horizon_polynomials_match_solving_every_step(two_lines):
         m = measure(q, t, lines, j)
         times = t + 0.02 + np.arange(planner.n_d + 1) * T
         poly = planner.corrections_from(m, times)
-        every = planner.corrections_every_step(m, times)
-        ok = np.all(np.isfinite(every), axis=1)
-        # All steps solved at once (the batched solves) give the scalar solves.
-        M_RC = relative_poses(PATH.pose_matrices(times), m.X_WC.GetAsMatrix4())
-        batch = planner.solve_steps(m, M_RC)
-        assert [isinstance(b, str) for b in batch] == list(~ok)
-        np.testing.assert_allclose(
-            np.array([b for b in batch if not isinstance(b, str)]), every[ok], rtol=0, atol=1e-12
-        )
+        every, ok = every_step_as_batched(planner, m, times)
         visible.append(int(np.count_nonzero(ok)))
         # Exact corrections where solvable, and the polynomial's readout within 0.05 mm.
         truth = np.column_stack(bend(PATH.angle(times), two_lines))
@@ -502,15 +510,7 @@ def test_horizon_polynomials_with_vision_fitted_lines(kind, line, amplitude):
             continue
         times = t + 0.02 + np.arange(planner.n_d + 1) * T
         poly = planner.corrections_from(m, times)
-        every = planner.corrections_every_step(m, times)
-        ok = np.all(np.isfinite(every), axis=1)
-        # All steps solved at once (the batched solves) give the scalar solves.
-        M_RC = relative_poses(PATH.pose_matrices(times), m.X_WC.GetAsMatrix4())
-        batch = planner.solve_steps(m, M_RC)
-        assert [isinstance(b, str) for b in batch] == list(~ok)
-        np.testing.assert_allclose(
-            np.array([b for b in batch if not isinstance(b, str)]), every[ok], rtol=0, atol=1e-12
-        )
+        every, ok = every_step_as_batched(planner, m, times)
         visible.append(int(np.count_nonzero(ok)))
         worst = max(worst, float(np.max(np.abs(poly.evaluate(times[ok]) - every[ok]))))
     print(
@@ -563,6 +563,12 @@ def test_silhouette_cut_on_a_raised_tube_with_the_geometric_sensor():
     )
     nominal = [(n.x_n, n.z_n) for n in workpiece.lines]
     guide = workpiece.nominal_guide_R
+    # The scalar reference's nominal lines: the tube's silhouette about the guide, or the
+    # lines widened by the oblique cut.
+    nominal_R = [np.array([x, 0.0, z]) for x, z in nominal]
+    p_RG = np.array([guide[0], 0.0, guide[2]])
+    radius = workpiece.radius
+    sides = [1.0 if p[0] > guide[0] else -1.0 for p in nominal_R]
 
     def planner(silhouette_cut):
         config = PlannerConfig(evaluate_vertical=True, silhouette_cut=silhouette_cut)
@@ -605,10 +611,18 @@ def test_silhouette_cut_on_a_raised_tube_with_the_geometric_sensor():
             # slope and offset give the scalar solves.
             M_RC = relative_poses(path.pose_matrices(seen), m.X_WC.GetAsMatrix4())
             slopes, offsets = rng.uniform(-0.2, 0.2, (len(seen), 2)), truth
-            for p in planners.values():
+            polys = [line.polynomial for line in m.lines]
+            for cut, p in planners.items():
                 batch = p.solve_steps(m, M_RC, slopes[:, 0], slopes[:, 1], offsets)
-                for i, ti in enumerate(seen):
-                    r = p.solve(m, path.pose(ti), *slopes[i], offsets[i])
+                for i in range(len(seen)):
+                    if cut:
+                        p_RC = M_RC[i][:3, 3]
+                        lines = silhouette_nominal_lines(
+                            p_RG, radius, sides, p_RC, *slopes[i], offsets[i]
+                        )
+                    else:
+                        lines = oblique_nominal_lines(nominal_R, guide[0], slopes[i, 0])
+                    r = solve_two_lines(M_RC[i], *polys, *lines, p.config.solver_options())
                     assert not isinstance(batch[i], str) and r.ok
                     np.testing.assert_allclose(batch[i], r.correction, rtol=0, atol=1e-12)
     e = {cut: np.abs(np.array(v)) for cut, v in errors.items()}
@@ -667,19 +681,21 @@ def test_one_line_fallback_with_exact_lines(lost):
         assert planner.solve_steps(m1, M_RC) == ["two-line mode needs both lines valid"] * len(
             times
         )
-        exact = planner.solve_steps(m1, M_RC, held_z=truth[:, 1])
+        exact = planner.solve_steps(m1, M_RC, fallback=(kept, truth[:, 1]))
         ok = np.array([not isinstance(r, str) for r in exact])
         assert np.count_nonzero(ok) >= 8
         got = np.array([r for r in exact if not isinstance(r, str)])
         assert np.max(np.abs(got[:, 0] - truth[ok, 0])) < 1e-6
         np.testing.assert_array_equal(got[:, 1], truth[ok, 1])
+        x_n, z_n = nominal_lines(True)[kept]
+        options = planner.config.solver_options()
         for i in np.flatnonzero(ok)[::4]:  # the scalar solve gives the batch's
-            r = planner.solve(m1, PATH.pose(times[i]), held_z=truth[i, 1])
-            np.testing.assert_allclose(r.correction, exact[i], rtol=0, atol=1e-12)
+            p_RN = (x_n, z_n + truth[i, 1])
+            r = solve_one_line(M_RC[i], m1.lines[kept].polynomial, p_RN, options)
+            np.testing.assert_allclose([r.x_d, truth[i, 1]], exact[i], rtol=0, atol=1e-12)
         # The height off by delta: x_d off by S · delta.
         delta = 2e-3
-        off = planner.solve_steps(m1, M_RC, held_z=truth[:, 1] + delta)
-        x_n, z_n = nominal_lines(True)[kept]
+        off = planner.solve_steps(m1, M_RC, fallback=(kept, truth[:, 1] + delta))
         s = np.empty(len(times))
         for i, ti in enumerate(times):
             phi = PATH.angle(ti)
@@ -694,7 +710,7 @@ def test_one_line_fallback_with_exact_lines(lost):
         # held at its end beyond the steps it was fitted on, where x_d errs by S · dz.
         height = planner.corrections_from(m, times)
         held = planner.held_heights(height, times)
-        steps = planner.solve_steps(m1, M_RC, held_z=held)
+        steps = planner.solve_steps(m1, M_RC, fallback=(kept, held))
         ok = np.array([not isinstance(r, str) for r in steps])
         got = np.array([r for r in steps if not isinstance(r, str)])
         dz = held[ok] - truth[ok, 1]
@@ -703,7 +719,7 @@ def test_one_line_fallback_with_exact_lines(lost):
         # The polynomials through the solved steps, within the cubic's error on the plain
         # bend (0.05 mm) plus what the kink of the held height at the end of its fitted
         # times adds (a least-squares cubic through a kink of S · dz misses by up to ~2x).
-        fallback = planner.corrections_from(m1, times, height)
+        fallback = planner.corrections_from(m1, times, (kept, height))
         fit_error = float(np.max(np.abs(fallback.evaluate(times[ok]) - got)))
         assert fit_error < 0.05e-3 + 2.0 * np.max(np.abs(s[ok] * dz))
         worst_dz = max(worst_dz, float(np.max(np.abs(dz))))
@@ -715,12 +731,9 @@ def test_one_line_fallback_with_exact_lines(lost):
     )
     # The boundaries lie beside the camera: their viewing planes are steep in the cut.
     assert 0.2 < min(np.abs(slopes)) and max(np.abs(slopes)) < 1.0
-    # Switched off: the paper's rule even with a held height.
+    # Switched off: no fallback line (the paper's rule; closed loop: the test below).
     off_planner = make_planner(True, eta_margin=0.02, one_line_fallback=False)
     assert off_planner.fallback_line(m1) is None
-    assert off_planner.solve_steps(m1, M_RC, held_z=truth[:, 1]) == [
-        "two-line mode needs both lines valid"
-    ] * len(times)
 
 
 class LineOcclusion(LeafSystem):
