@@ -43,6 +43,15 @@ def project(X_RC: RigidTransform, p_R: np.ndarray) -> np.ndarray:
     return np.array([p_C[0] / p_C[2], p_C[1] / p_C[2], p_C[2]])
 
 
+def image_poly(X_RC, p_R: np.ndarray, degree=3) -> LinePolynomial:
+    """The image of the points p_R (N, 3) in front of the camera and in its rows, fitted
+    as eq. (5)."""
+    xi, eta, z = project(X_RC, p_R)
+    keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
+    coeffs = np.polyfit(eta[keep], xi[keep], degree)
+    return LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max()))
+
+
 def exact_poly(X_RC, p_RS, rng, curvature=1.0) -> LinePolynomial:
     """A cubic through the image of p_RS: an exactly polynomial (curved) line."""
     xi_s, eta_s, _ = project(X_RC, p_RS).ravel()
@@ -65,10 +74,7 @@ def projected_arc_poly(X_RC, p_RS, radius, heading, degree=9) -> LinePolynomial:
         + np.outer(tangent, radius * np.sin(s / radius))
         + np.outer(normal, radius * (1 - np.cos(s / radius)))
     )
-    xi, eta, z = project(X_RC, pts.T)
-    keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
-    coeffs = np.polyfit(eta[keep], xi[keep], degree)
-    return LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max()))
+    return image_poly(X_RC, pts.T, degree)
 
 
 def offsets(rng):
@@ -269,10 +275,7 @@ def straight_line_poly(X_RC, p_R0, direction) -> LinePolynomial:
     """The image of the straight 3-D line p_R0 + s * direction, fitted as eq. (5)."""
     s = np.linspace(-0.4, 0.4, 801)
     pts = p_R0[:, None] + np.outer(direction, s)
-    xi, eta, z = project(X_RC, pts.T)
-    keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
-    coeffs = np.polyfit(eta[keep], xi[keep], 3)
-    return LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max()))
+    return image_poly(X_RC, pts.T)
 
 
 @pytest.mark.parametrize("slope", [0.1, 0.2])
@@ -326,10 +329,7 @@ def tube_boundary_polys(X_RC, axis_point, direction, radius):
     polys = []
     for side in ("left", "right"):
         p_R = X_WR.inverse().multiply(silhouette_points(axis_W.T, t_W, radius, p_WC, side).T)
-        xi, eta, z = project(X_RC, p_R.T)
-        keep = (z > 0.05) & (np.abs(eta) < ETA_HALF_RANGE)
-        coeffs = np.polyfit(eta[keep], xi[keep], 3)
-        polys.append(LinePolynomial(coeffs, float(eta[keep].min()), float(eta[keep].max())))
+        polys.append(image_poly(X_RC, p_R.T))
     return polys
 
 
