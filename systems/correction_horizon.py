@@ -36,12 +36,11 @@ class CorrectionPolynomials(ImmutableValue):
     sample_count: int = field(default=0)
 
     @functools.cached_property
-    def _columns(self) -> tuple[np.ndarray, np.ndarray]:
-        """The coefficients of x_d and z_d, and of their derivatives, as `horner_eval`'s
-        columns."""
+    def _columns(self) -> np.ndarray:
+        """[x_d, z_d, dx_d/dtau, dz_d/dtau] as `horner_eval`'s columns (the layout of
+        `horner_columns`)."""
         coeffs = (self.coeffs_x, self.coeffs_z)
-        derivs = [np.polyder(np.asarray(c, dtype=float)) for c in coeffs]
-        return padded_columns(coeffs), padded_columns(derivs)
+        return padded_columns([*coeffs, *(np.polyder(np.asarray(c, float)) for c in coeffs)])
 
     def _tau(self, times):
         times = np.atleast_1d(np.asarray(times, dtype=float))
@@ -51,13 +50,13 @@ class CorrectionPolynomials(ImmutableValue):
     def rates(self, times) -> np.ndarray:
         """d/dt of (x_d, z_d) at ``times`` (inside the fitted times; the end slope outside)."""
         _, _, tau = self._tau(times)
-        return horner_eval(self._columns[1], tau[:, None]) / self.scale
+        return horner_eval(self._columns, tau[:, None])[:, 2:] / self.scale
 
     def evaluate(self, times) -> np.ndarray:
         times, clipped, tau = self._tau(times)
         dtau = (times - clipped) / self.scale
-        c, d = self._columns
-        return horner_eval(c, tau[:, None]) + horner_eval(d, tau[:, None]) * dtau[:, None]
+        v = horner_eval(self._columns, tau[:, None])
+        return v[:, :2] + v[:, 2:] * dtau[:, None]
 
 
 def fit_correction_polynomials(times, corrections, degree: int) -> CorrectionPolynomials:

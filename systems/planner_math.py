@@ -574,7 +574,7 @@ def solve_one_line_batch(
         R0, R1, R2, t_y, t_z, z_n, J_R, J0 = constants.of(rows)
         xi, eta, z = U[:, 0:1], U[:, 1:2], U[:, 2:3]
         d = xi * R0 + eta * R1 + R2
-        fv = horner_eval(f, eta)  # f(eta), f'(eta)
+        fv = horner_eval(f, np.concatenate([eta, eta], axis=1))  # f(eta), f'(eta)
         r = np.empty((len(rows), 3))
         r[:, 0] = xi[:, 0] - fv[:, 0]  # (5)
         r[:, 1] = d[:, 1] * z[:, 0] + t_y  # (8)
