@@ -238,61 +238,80 @@ def sense_lines(
     width = true_model.width
     hw = config.window_half_width_px
     margin = int(np.ceil(config.tool_margin_px))
+    # All edge polylines of the frame in one projection.
+    groups = [
+        _edges_of(lines_W[i] if i < len(lines_W) else None) for i in range(len(config.line_kinds))
+    ]
+    polylines = [p for g in groups for p in g]
+    projected = iter(project_lines(polylines, X_WC_true, true_model) if polylines else ())
+    # Tool pixels of each searched row, cumulated: in columns [a, b) there are c[b] - c[a].
+    covered = None
+    if tool_mask is not None:
+        covered = np.zeros((len(rows), width + 1), dtype=int)
+        np.cumsum(tool_mask[rows] != 0, axis=1, out=covered[:, 1:])
     hits_all: list[tuple[EdgeHit, ...]] = []
     windows: list[Window] = []
-    # Every polyline of the frame in one projection, then per line its edge(s).
-    groups = [lines_W[i] if i < len(lines_W) else None for i in range(len(config.line_kinds))]
-    polylines = [p for g in groups if g is not None for p in (g if isinstance(g, tuple) else (g,))]
-    projected = iter(project_lines(polylines, X_WC_true, true_model) if polylines else ())
-    for i in range(len(config.line_kinds)):
-        line = lines_W[i] if i < len(lines_W) else None
-        if line is None:
-            edges = []
-        else:
-            edges = [next(projected) for _ in range(len(line) if isinstance(line, tuple) else 1)]
+    for i, group in enumerate(groups):
+        edges = [next(projected) for _ in group]
         cols = columns_at_rows(expected_px[i] if i < len(expected_px) else None, rows)
         # Where the row search can put an edge: a peak index in [ceil(lo), floor(hi)] +- 0.5.
         with np.errstate(invalid="ignore"):
             lo, hi = np.maximum(cols - hw, 2.0), np.minimum(cols + hw, width - 3.0)
             first, last = np.ceil(lo) - 0.5, np.floor(hi) + 0.5
-            searchable = np.isfinite(cols) & (cols + hw >= 0) & (cols - hw <= width - 1)
-        crossings = [_nearest_crossings(uv, rows_f, cols, first, last) for uv in edges]
-        hits: list[EdgeHit] = []
-        for j, row in enumerate(rows):
-            c = cols[j]
-            if not np.isfinite(c):
-                hits.append(EdgeHit(np.nan, reason="no expected position"))
-                continue
-            if not searchable[j]:
-                hits.append(EdgeHit(np.nan, reason="out of image"))
-                continue
-            windows.append(Window(line=i, row=int(row), u_lo=c - hw, u_hi=c + hw))
-            if hi[j] - lo[j] < 4:
-                hits.append(EdgeHit(np.nan, reason="out of image"))
-                continue
-            if tool_mask is not None:
-                seg = tool_mask[int(row), int(np.ceil(lo[j])) : int(np.floor(hi[j])) + 1]
-                if np.count_nonzero(seg) > 0.5 * len(seg):
-                    hits.append(EdgeHit(np.nan, reason="hidden by tool"))
-                    continue
-            found = [float(x[j]) for x in crossings if np.isfinite(x[j])]
-            if not edges or len(found) < len(edges):
-                hits.append(EdgeHit(np.nan, reason="low contrast"))
-                continue
-            u = sum(found) / len(found)  # np.mean's arithmetic for these few values
-            if tool_mask is not None:
-                k = round(u)
-                near = tool_mask[int(row), max(0, k - margin) : min(width, k + margin + 1)]
-                if np.any(near):
-                    hits.append(EdgeHit(np.nan, reason="hidden by tool"))
-                    continue
-            u += bias_px
-            if point_noise_px > 0.0 and rng is not None:
-                u += float(rng.normal(0.0, point_noise_px))
-            hits.append(EdgeHit(u, contrast=np.inf))
-        hits_all.append(tuple(hits))
+            searched = (cols + hw >= 0) & (cols - hw <= width - 1)  # False where NaN
+            wide = searched & (hi - lo >= 4)
+        reason = np.where(wide, 0, np.where(np.isfinite(cols), _OUT_OF_IMAGE, _NO_EXPECTED))
+        if covered is not None:
+            # More than half of the window's columns [ceil(lo), floor(hi)] on the tool.
+            (j,) = np.nonzero(wide)
+            a, b = (first[j] + 0.5).astype(int), (last[j] + 0.5).astype(int)
+            on_tool = j[covered[j, b] - covered[j, a] > 0.5 * (b - a)]
+            reason[on_tool] = _HIDDEN_BY_TOOL
+            wide[on_tool] = False
+        # The mean of the edges' crossings (a stripe: its centre), where all are found.
+        found = wide & bool(edges)
+        u = np.zeros(len(rows))
+        for uv in edges:
+            x = _nearest_crossings(uv, rows_f, cols, first, last)
+            found &= np.isfinite(x)
+            u += x
+        reason[wide & ~found] = _LOW_CONTRAST
+        u /= max(len(edges), 1)
+        if covered is not None:
+            # A tool pixel within `margin` columns of the edge.
+            (j,) = np.nonzero(found)
+            k = np.rint(u[j]).astype(int)
+            a, b = np.maximum(k - margin, 0), np.minimum(k + margin + 1, width)
+            near = j[covered[j, b] > covered[j, a]]
+            reason[near] = _HIDDEN_BY_TOOL
+            found[near] = False
+        u += bias_px
+        if point_noise_px > 0.0 and rng is not None:
+            u[found] += rng.normal(0.0, point_noise_px, np.count_nonzero(found))
+        windows.extend(
+            Window(line=i, row=r, u_lo=c - hw, u_hi=c + hw)
+            for r, c in zip(rows[searched].tolist(), cols[searched].tolist(), strict=True)
+        )
+        hits_all.append(
+            tuple(
+                EdgeHit(value, contrast=np.inf) if ok else EdgeHit(np.nan, reason=_REASONS[code])
+                for value, ok, code in zip(u.tolist(), found.tolist(), reason.tolist(), strict=True)
+            )
+        )
     lines = tuple(observation_from_hits(h, rows, identified_model, config) for h in hits_all)
     return FrameResult(lines=lines, windows=tuple(windows), hits=tuple(hits_all))
+
+
+def _edges_of(line: np.ndarray | tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
+    """A line of `sense_lines` as the tuple of its edge polylines (a stripe: two)."""
+    if line is None:
+        return ()
+    return line if isinstance(line, tuple) else (line,)
+
+
+# Why a row of `sense_lines` has no point, as the edge search would say.
+_REASONS = ("", "no expected position", "out of image", "hidden by tool", "low contrast")
+_NO_EXPECTED, _OUT_OF_IMAGE, _HIDDEN_BY_TOOL, _LOW_CONTRAST = 1, 2, 3, 4
 
 
 class _GuideSilhouettes:

@@ -25,7 +25,13 @@ from systems.geometric_sensor import (
 )
 from systems.interfaces import StampedImage
 from systems.rates import RatesConfig
-from systems.vision import VisionConfig, VisionSystem, columns_at_rows, process_image
+from systems.vision import (
+    VisionConfig,
+    VisionSystem,
+    columns_at_rows,
+    process_image,
+    search_rows,
+)
 
 MODEL = true_model()
 X_WC = tilted_camera_pose()
@@ -106,6 +112,41 @@ def test_invalid_when_out_of_view_or_hidden():
     frame = sense_lines(lines, X_WC, MODEL, MODEL, TWO, truths, tool_mask=mask)
     for line in frame.lines:
         assert not line.valid and "hidden by tool" in line.reason
+
+
+def test_tool_rules_per_row():
+    """Row by row, as the edge search: a point is hidden when a tool pixel lies within
+    tool_margin_px (3) columns of it, not one column farther; a window is hidden when more
+    than half of its columns are tool, not when exactly half are."""
+    lines = _band_lines()
+    truths = [true_line_px(MODEL, X_WC, p) for p in lines]
+    config = VisionConfig(line_kinds=["either"], rows_per_line=10)
+    rows = search_rows(MODEL.height, config)
+    u = columns_at_rows(truths[0], rows)
+    assert np.all(np.isfinite(u)) and len(rows) == 10
+    mask = np.zeros((MODEL.height, MODEL.width), dtype=bool)
+    beside = np.arange(len(rows)) % 2 == 0
+    for row, col, near in zip(rows, np.rint(u).astype(int), beside, strict=True):
+        mask[row, col + (3 if near else 4)] = True
+    frame = sense_lines(lines[:1], X_WC, MODEL, MODEL, config, truths[:1], tool_mask=mask)
+    hits = frame.hits[0]
+    assert [h.reason for h in hits] == ["hidden by tool" if n else "" for n in beside]
+    np.testing.assert_allclose([h.u for h in hits if h.found], u[~beside], atol=1e-9)
+
+    # Windows 30 px right of the line: the tool on their right half or one column more.
+    expected = truths[0] + np.array([30.0, 0.0])
+    cols = columns_at_rows(expected, rows)
+    first, last = np.ceil(cols - 40.0).astype(int), np.floor(cols + 40.0).astype(int)
+    mask = np.zeros_like(mask)
+    for j, row in enumerate(rows):
+        n = last[j] - first[j] + 1
+        mask[row, last[j] + 1 - n // 2 - (j % 2) : last[j] + 1] = True
+    frame = sense_lines(lines[:1], X_WC, MODEL, MODEL, config, [expected], tool_mask=mask)
+    assert np.all(last - first + 1 == 80)
+    assert [h.reason for h in frame.hits[0]] == [
+        "hidden by tool" if j % 2 else "" for j in range(len(rows))
+    ]
+    assert len(frame.windows) == len(rows)
 
 
 def test_noise_level_matches_the_vision_estimator():
