@@ -9,6 +9,8 @@ output port and value type as `VisionSystem`; for fast studies and tests, beside
 pipeline, never instead of it.
 """
 
+import dataclasses
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -110,15 +112,21 @@ def edge_position_noise_px(
     Memoized (a pure function of its arguments; each sensor build asks for it).
     """
     config = config or VisionConfig()
-    key = (float(image_noise_sigma), float(contrast), repr(config), kind, int(trials))
-    if key not in _EDGE_NOISE:
-        if len(_EDGE_NOISE) >= 64:
-            _EDGE_NOISE.pop(next(iter(_EDGE_NOISE)))
-        _EDGE_NOISE[key] = _measure_edge_noise(image_noise_sigma, contrast, config, kind, trials)
-    return _EDGE_NOISE[key]
+    items = tuple((f.name, _hashable(getattr(config, f.name))) for f in dataclasses.fields(config))
+    return _edge_noise_px(float(image_noise_sigma), float(contrast), items, kind, int(trials))
 
 
-_EDGE_NOISE: dict[tuple, float] = {}
+def _hashable(value):
+    return tuple(value) if isinstance(value, list) else value
+
+
+@functools.lru_cache(maxsize=64)
+def _edge_noise_px(
+    image_noise_sigma: float, contrast: float, config_items: tuple, kind: str, trials: int
+) -> float:
+    """`edge_position_noise_px` with the vision config as its (field, value) pairs."""
+    config = VisionConfig(**{k: list(v) if isinstance(v, tuple) else v for k, v in config_items})
+    return _measure_edge_noise(image_noise_sigma, contrast, config, kind, trials)
 
 
 def _measure_edge_noise(

@@ -5,6 +5,8 @@ moves; rows of a line that fall on it are reported "hidden by tool" (paper §1: 
 of the lines might be occluded by the tool).
 """
 
+import functools
+
 import numpy as np
 from pydrake.math import RigidTransform
 
@@ -87,21 +89,28 @@ def default_tool_mask(model: CameraModel, X_TC: RigidTransform) -> np.ndarray:
     Memoized per camera model and mount (about 1 s of ray casting; sweeps rebuild the same
     camera for every run); returns a fresh copy.
     """
-    key = (
-        model.K.tobytes(),
-        np.asarray(model.dist, dtype=float).tobytes(),
-        model.width,
-        model.height,
-        X_TC.GetAsMatrix34().tobytes(),
+    return _cached_tool_mask(
+        tuple(np.asarray(model.K, dtype=float).ravel().tolist()),
+        tuple(np.asarray(model.dist, dtype=float).ravel().tolist()),
+        int(model.width),
+        int(model.height),
+        tuple(X_TC.GetAsMatrix34().ravel().tolist()),
+    ).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_tool_mask(
+    K: tuple[float, ...],
+    dist: tuple[float, ...],
+    width: int,
+    height: int,
+    X_TC: tuple[float, ...],
+) -> np.ndarray:
+    """`default_tool_mask` of the model and mount given by their (hashable) numbers."""
+    model = CameraModel(
+        K=np.array(K).reshape(3, 3), dist=np.array(dist), width=width, height=height
     )
-    if key not in _TOOL_MASKS:
-        if len(_TOOL_MASKS) >= 8:
-            _TOOL_MASKS.pop(next(iter(_TOOL_MASKS)))
-        _TOOL_MASKS[key] = _compute_default_tool_mask(model, X_TC)
-    return _TOOL_MASKS[key].copy()
-
-
-_TOOL_MASKS: dict[tuple, np.ndarray] = {}
+    return _compute_default_tool_mask(model, RigidTransform(np.array(X_TC).reshape(3, 4)))
 
 
 def _compute_default_tool_mask(model: CameraModel, X_TC: RigidTransform) -> np.ndarray:
