@@ -29,7 +29,6 @@ from systems.calibration import (
     save_calibration,
 )
 from systems.camera import (
-    REPO_DIR,
     CameraConfig,
     LensWarp,
     ensure_renderer,
@@ -38,6 +37,7 @@ from systems.camera import (
     sample_rng,
 )
 from systems.mesh_files import DEFAULT_MESH_DIR, mesh_dir, write_if_changed
+from systems.paths import REPO_DIR
 
 WHITE = np.array([0.92, 0.92, 0.92, 1.0])
 BLACK = np.array([0.06, 0.06, 0.06, 1.0])

@@ -26,7 +26,6 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from diagrams.robot import add_kr6
 from systems.feedforward import (
-    REPO_ROOT,
     FeedforwardConfig,
     FeedforwardController,
     FeedforwardParameters,
@@ -38,9 +37,10 @@ from systems.feedforward import (
 from systems.industrial_controller import IndustrialControllerConfig
 from systems.industrial_controller_drake import make_industrial_controller
 from systems.interfaces import NUM_JOINTS
+from systems.paths import REPO_DIR
 from systems.rates import DEFAULT_RATES, RatesConfig
 
-DEFAULT_OUTPUT = REPO_ROOT / "models" / "feedforward" / "kr6_default.yaml"
+DEFAULT_OUTPUT = REPO_DIR / "models" / "feedforward" / "kr6_default.yaml"
 # The default structure: a long window of past desired positions and no past-command
 # (ARX) terms. The ARX recursion's slow poles (|z| up to 0.97) multiplied the noise of
 # the predicted horizon by up to 1 / (1 - sum a) ~ 30 at low frequency, which the arm

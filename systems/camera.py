@@ -21,9 +21,9 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from systems.camera_model import CameraModel, IntrinsicsConfig, LensConfig
 from systems.interfaces import NUM_JOINTS, StampedImage
+from systems.paths import REPO_DIR
 from systems.rates import DEFAULT_RATES
 
-REPO_DIR = Path(__file__).resolve().parent.parent
 DEFAULT_CALIBRATION_FILE = "models/calibration/ccir_field.yaml"
 
 # Default mount (tcp frame T: x lateral, y motion, z down). The camera sits 0.12 m beside

@@ -38,9 +38,9 @@ import yaml
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.interfaces import NUM_JOINTS
+from systems.paths import REPO_DIR
 from systems.rates import DEFAULT_RATES
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 _PAIRS = np.triu_indices(NUM_JOINTS)
 N_PAIRS = len(_PAIRS[0])
 _OTHERS = [[jj for jj in range(NUM_JOINTS) if jj != j] for j in range(NUM_JOINTS)]
@@ -107,7 +107,7 @@ def resolve_parameter_file(path: str | Path) -> Path:
     path = Path(path)
     if path.is_absolute() or path.exists():
         return path
-    return REPO_ROOT / path
+    return REPO_DIR / path
 
 
 @dataclass

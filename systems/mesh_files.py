@@ -13,7 +13,8 @@ import os
 import tempfile
 from pathlib import Path
 
-REPO_DIR = Path(__file__).resolve().parent.parent
+from systems.paths import REPO_DIR
+
 DEFAULT_MESH_DIR = REPO_DIR / "out" / "meshes"
 
 

@@ -22,12 +22,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform
 
-from systems.mesh_files import (
-    DEFAULT_MESH_DIR,
-    REPO_DIR,
-    write_content_addressed,
-    write_if_changed,
-)
+from systems.mesh_files import DEFAULT_MESH_DIR, write_content_addressed, write_if_changed
+from systems.paths import REPO_DIR
 
 KINDS = ("tube", "cable")
 LINE_NAMES = ("centre", "left", "right")
