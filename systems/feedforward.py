@@ -397,34 +397,37 @@ def command_noise_gain(
     steps: int = 4000,
     seed: int = 0,
     sigma_rad: float = 1.0e-4,
-    growth: float = 0.0,
 ) -> np.ndarray:
     """Per joint, RMS(q_c - q_d) / sigma when every entry of every predicted horizon
-    carries fresh white noise of size sigma (times `noise_profile(params, growth)` at
-    lead i: 0 = the same everywhere) (the arm at rest, as the LeafSystem runs the
+    carries fresh white noise of size sigma (the arm at rest, as the LeafSystem runs the
     law: the past from earlier horizons' first rows, the past commands its own). The
     command's noise gain: the inverse model's high-frequency gain times the past-command
     recursion's 1 / (1 - sum a). Deterministic for a given seed; infinite (inf) if the
-    recursion is unstable."""
+    recursion is unstable.
+
+    All steps at once: the law's window part for every step's window in one batch, then
+    (ARX) the past-command recursion over the steps."""
     if np.any(params.command_poles() >= 1.0):
         return np.full(NUM_JOINTS, np.inf)
     rng = np.random.default_rng(seed)
     theta = params.theta(coupling)
     p, m, nf = params.n_past, params.n_commands, params.n_future
-    past = np.zeros((p, NUM_JOINTS))
-    offsets = np.zeros((m, NUM_JOINTS))
-    dev = np.zeros((steps, NUM_JOINTS))
-    size = sigma_rad * noise_profile(params, growth)[p:, None]
-    for k in range(steps):
-        horizon = size * rng.standard_normal((nf + 1, NUM_JOINTS))
-        window = np.vstack([past, horizon])
-        q_c = feedforward_command(window, theta, params, coupling, offsets if m else None)
-        dev[k] = q_c
-        if p:
-            past = np.vstack([past[1:], horizon[:1]])
-        if m:
-            offsets = np.vstack([q_c - horizon[0], offsets[:-1]])
-    dev = dev[steps // 10 :]
+    horizons = sigma_rad * rng.standard_normal((steps, nf + 1, NUM_JOINTS))
+    # Step k's past: the first rows of horizons k-p .. k-1 (zero before the first).
+    firsts = np.vstack([np.zeros((p, NUM_JOINTS)), horizons[:, 0]])
+    past = firsts[np.arange(steps)[:, None] + np.arange(p)[None, :]]
+    windows = np.concatenate([past, horizons], axis=1)
+    # u(k) = (window part) + sum_i a_i u(k - i): the regressors with zero past commands
+    # give the window part.
+    no_commands = np.zeros((m, NUM_JOINTS)) if m else None
+    phi = regressors(windows, params, coupling, no_commands)
+    u = np.sum(theta[None, :, : phi.shape[-1]] * phi, axis=-1)
+    if m:
+        a = params.own[:, params.n_future + params.n_past :].T  # (m, 6): a_1 .. a_m
+        for k in range(1, steps):
+            lags = min(k, m)
+            u[k] += np.sum(a[:lags] * u[k - lags : k][::-1], axis=0)
+    dev = (horizons[:, 0] + u)[steps // 10 :]
     return np.sqrt(np.mean(dev**2, axis=0)) / sigma_rad
 
 

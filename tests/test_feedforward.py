@@ -218,6 +218,42 @@ def test_errors_in_variables_lowers_the_noise_gain_of_a_fitted_inverse():
     assert np.sqrt(np.mean((u_eiv - u_plain) ** 2)) < 0.05 * np.sqrt(np.mean(u_plain**2))
 
 
+def _command_noise_gain_by_steps(params, coupling, steps, seed=0, sigma_rad=1.0e-4):
+    """Reference: `command_noise_gain` as the LeafSystem runs the law, one step at a time."""
+    rng = np.random.default_rng(seed)
+    theta = params.theta(coupling)
+    p, m, nf = params.n_past, params.n_commands, params.n_future
+    past, offsets = np.zeros((p, NUM_JOINTS)), np.zeros((m, NUM_JOINTS))
+    dev = np.zeros((steps, NUM_JOINTS))
+    for k in range(steps):
+        horizon = sigma_rad * rng.standard_normal((nf + 1, NUM_JOINTS))
+        window = np.vstack([past, horizon])
+        q_c = feedforward_command(window, theta, params, coupling, offsets if m else None)
+        dev[k] = q_c
+        if p:
+            past = np.vstack([past[1:], horizon[:1]])
+        if m:
+            offsets = np.vstack([q_c - horizon[0], offsets[:-1]])
+    return np.sqrt(np.mean(dev[steps // 10 :] ** 2, axis=0)) / sigma_rad
+
+
+@pytest.mark.parametrize("n_commands", [0, 2])
+@pytest.mark.parametrize("coupling", [True, False])
+def test_command_noise_gain_is_the_step_by_step_law(n_commands, coupling):
+    """The batched noise gain equals the law run step by step (past from earlier horizons,
+    past commands its own) to 1e-12, with the coupling and speed-product terms and with
+    a stable past-command recursion."""
+    rng = np.random.default_rng(5)
+    p = _structure(n_past=3, n_commands=n_commands, product_leads=[1])
+    theta = 0.3 * rng.standard_normal((NUM_JOINTS, p.n_theta))
+    theta[:, p.n_future + p.n_past : p.n_own] = [0.5, -0.2][:n_commands]
+    p = p.with_theta(theta)
+    assert np.all(p.command_poles() < 1.0)
+    gain = command_noise_gain(p, coupling, steps=500, seed=2)
+    np.testing.assert_allclose(gain, _command_noise_gain_by_steps(p, coupling, 500, 2), rtol=1e-12)
+    assert np.all(gain > 0.1)
+
+
 def test_rls_converges_to_batch_solution():
     rng = np.random.default_rng(4)
     n = 5
