@@ -61,6 +61,7 @@ class CharucoSpec:
 class CalibrationResult:
     model: CameraModel
     rms_px: float
+    # Views in the fit that gave the model (the board found, not dropped as outliers).
     views_used: int
     views_total: int
 
@@ -184,22 +185,40 @@ def calibrate(
     for image in images:
         found = detect_target(image, spec)
         if found is not None:
-            object_points.append(found[0].astype(np.float32))
-            image_points.append(found[1].astype(np.float32))
+            object_points.append(found[0])
+            image_points.append(found[1])
     if len(image_points) < 3:
         raise ValueError(
             f"calibration: the board was found in {len(image_points)} of {len(images)} views, "
             "need 3"
         )
+    return calibrate_from_points(object_points, image_points, (w, h), len(images), fix_k3)
+
+
+def calibrate_from_points(
+    object_points: list[np.ndarray],
+    image_points: list[np.ndarray],
+    image_size: tuple[int, int],
+    views_total: int,
+    fix_k3: bool = True,
+) -> CalibrationResult:
+    """`calibrate` from the detected target: per view, board points (Nx3) and their image
+    points (Nx2); image_size (width, height)."""
+    w, h = image_size
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 200, 1e-12)
+    object_points = [np.asarray(p, dtype=np.float32) for p in object_points]
+    image_points = [np.asarray(q, dtype=np.float32) for q in image_points]
     # Up to three passes: views whose reprojection error is far above the median, then
     # single corners whose residual is above 4 robust sigmas (a mis-refined corner), are
-    # dropped before the next fit.
-    for _ in range(3):
+    # dropped before the next fit. The last fit is the result.
+    for fit in range(3):
         rms, K, dist, rvecs, tvecs, _, _, per_view = cv2.calibrateCameraExtended(
             object_points, image_points, (w, h), None, None, flags=flags, criteria=criteria
         )
+        views_used = len(image_points)
+        if fit == 2:
+            break
         per_view = np.asarray(per_view).ravel()
         keep = per_view <= max(3.0 * np.median(per_view), 0.05)
         residuals = [
@@ -216,7 +235,7 @@ def calibrate(
     dist = np.asarray(dist, dtype=float).ravel()[:5]
     model = CameraModel(K=np.asarray(K, dtype=float), dist=dist, width=w, height=h)
     return CalibrationResult(
-        model=model, rms_px=float(rms), views_used=len(image_points), views_total=len(images)
+        model=model, rms_px=float(rms), views_used=views_used, views_total=views_total
     )
 
 

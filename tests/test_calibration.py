@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -11,6 +12,7 @@ from systems.calibration import (
     CalibrationResult,
     CharucoSpec,
     ChessboardSpec,
+    calibrate_from_points,
     detect_charuco,
     detect_chessboard,
     load_calibration,
@@ -55,6 +57,52 @@ def test_save_and_load_round_trip(tmp_path):
     np.testing.assert_allclose(loaded.dist, TRUE.dist)
     with pytest.raises(FileNotFoundError, match="tiltrack calibrate"):
         load_calibration(tmp_path / "missing.yaml")
+
+
+def _board_views(seed: int, n: int = 12) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Synthetic detections of a 9 x 7 board by the true camera: 0.03 px noise, a few
+    corners per view off by up to 1.5 px, and some views noisier."""
+    rng = np.random.default_rng(seed)
+    grid = np.array([[i * 0.02, j * 0.02, 0.0] for j in range(7) for i in range(9)])
+    object_points, image_points = [], []
+    for _ in range(n):
+        R = RollPitchYaw(np.radians(rng.uniform(-35, 35, 3))).ToRotationMatrix()
+        p = np.array([rng.uniform(-0.08, 0.08), rng.uniform(-0.03, 0.03), rng.uniform(0.3, 0.5)])
+        uv, ok = TRUE.project(
+            RigidTransform(R, p - R.multiply(grid.mean(axis=0))).multiply(grid.T).T
+        )
+        ok &= TRUE.in_image(uv, 5.0)
+        uv = uv + rng.normal(0, 0.03, uv.shape)
+        k = rng.integers(0, 6)
+        bad = rng.choice(len(uv), k, replace=False)
+        uv[bad] += rng.uniform(0.2, 1.5, (k, 1)) * rng.normal(size=(k, 2))
+        if rng.random() < 0.2:
+            uv += rng.normal(0, rng.uniform(0.05, 0.3), uv.shape)
+        if ok.sum() >= 12:
+            object_points.append(grid[ok])
+            image_points.append(uv[ok])
+    return object_points, image_points
+
+
+def test_views_used_are_the_views_of_the_final_fit(monkeypatch):
+    """With outlier corners the three passes drop views; views_used counts the views of the
+    fit that gave the model (cv2's own calls counted), not those left by a filter after it
+    (here 9, where that filter left 7)."""
+    fits = []
+    fit = cv2.calibrateCameraExtended
+
+    def counted(object_points, image_points, *args, **kwargs):
+        fits.append(len(image_points))
+        return fit(object_points, image_points, *args, **kwargs)
+
+    monkeypatch.setattr(cv2, "calibrateCameraExtended", counted)
+    object_points, image_points = _board_views(seed=21)
+    result = calibrate_from_points(object_points, image_points, (TRUE.width, TRUE.height), 12)
+    assert len(fits) == 3 and fits[-1] < len(image_points) == 12
+    assert result.views_used == fits[-1] == 9
+    assert result.views_total == 12
+    rms, _ = rms_and_max_px(result.model)
+    assert rms < 0.5  # measured 0.34 (12 views of a small board: the border uncovered)
 
 
 def test_no_board_no_corners():
