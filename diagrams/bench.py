@@ -1,7 +1,9 @@
 """`tiltrack bench`: wall time per simulated second of the closed loop, and where it goes.
 
-Two loops of the same scenario (default: the cable, predictive-ff): the full rendered one
-(RgbdSensor, lens, noise, vision) and the geometric-sensor one. Each is built with timers
+Three loops of the same scenario (default: the cable, predictive-ff): the full rendered one
+(RgbdSensor, lens, noise, vision) in the simulation's process, the same with the camera in
+a render process (`camera.render_process`: the same images, rendered beside the loop),
+and the geometric-sensor one. Each is built with timers
 around the systems' callbacks (bench only: the classes are patched while the diagram is
 built, so the systems bind the timed callbacks) and simulated with visualization off.
 
@@ -9,10 +11,9 @@ Parts, in seconds per simulated second (exclusive: a callback's time excludes th
 callbacks it triggers):
 
 - rendering: the camera sampler's update apart from the lens and noise (it evaluates the
-  RgbdSensor's image, i.e. renders); with the render process (`camera.render_process`,
-  the default) the time the loop spends in the sampler: sending the joints and waiting
-  for what the overlap did not hide. The child's own render and lens + noise time are
-  reported beside (``render_process``);
+  RgbdSensor's image, i.e. renders); with the render process the time the loop spends in
+  the sampler: sending the joints and waiting for what the overlap did not hide (the
+  child's own render and lens + noise times are reported beside, ``render_process_times``);
 - distortion_noise: `systems.camera.process_frame` in the loop's process (zero with the
   render process: it runs in the child);
 - vision: the vision system, or the geometric sensor (projection + the vision's fit);
@@ -57,7 +58,13 @@ PARTS = (
     "plant_controller",
     "other",
 )
-LOOPS = ("rendered", "geometric")
+LOOPS = ("rendered", "rendered_process", "geometric")
+# Each loop: its sensor and where the camera renders (camera.render_process).
+LOOP_SETTINGS = {
+    "rendered": {"sensor": "rendered", "camera.render_process": False},
+    "rendered_process": {"sensor": "rendered", "camera.render_process": True},
+    "geometric": {"sensor": "geometric"},
+}
 DEFAULT_OUT = Path("out") / "bench"
 
 
@@ -174,13 +181,12 @@ def _plant_seconds(experiment: Experiment, duration: float, timer: PartTimer) ->
 
 
 def bench_loop(
-    scenario_name: str, sensor: str, method: str, duration: float
+    scenario_name: str, loop: str, method: str, duration: float
 ) -> tuple[dict, Experiment, Simulator]:
-    """Build and simulate one loop with timed callbacks; seconds per simulated second.
-
-    Also returns the experiment and its simulator (at the end of the run)."""
+    """Build and simulate one loop (a name of LOOPS) with timed callbacks; seconds per
+    simulated second. Also returns the experiment and its simulator (at the end of the run)."""
     overrides = {
-        "sensor": sensor,
+        **LOOP_SETTINGS[loop],
         "method": method,
         "visualization.meshcat": False,
         "simulation.duration_s": duration,
@@ -212,7 +218,8 @@ def bench_loop(
         for part in PARTS
     }
     result = {
-        "sensor": sensor,
+        "sensor": scenario.sensor,
+        "render_process": scenario.camera.render_process,
         "method": method,
         "controller": scenario.industrial_controller.implementation,
         "sim_s": duration,
@@ -228,7 +235,7 @@ def bench_loop(
     renderer = getattr(experiment.camera_sampler, "render_process", None)
     if renderer is not None:
         times = renderer.times
-        result["render_process"] = {
+        result["render_process_times"] = {
             "frames": times.frames,
             "render_per_sim_s": times.render_s / duration,
             "lens_noise_per_sim_s": times.lens_noise_s / duration,
@@ -259,9 +266,10 @@ def bounds(loops: dict, micro: dict, camera_period_s: float) -> dict:
     """What the measured parts allow on this machine, in s per simulated second.
 
     station_per_sim_s: the plant and industrial controller alone (C++), a floor for every
-    loop with this plant and step; rendering_per_sim_s: the rendered loop's rendering (with
-    the render process: its render, lens and noise), and rendered_rest_budget_per_sim_s
-    what real time leaves for the rest of that loop;
+    loop with this plant and step; rendering_per_sim_s: the rendered loop's rendering, and
+    rendered_rest_budget_per_sim_s what real time leaves for the rest of that loop;
+    render_process_frame_per_sim_s: the render process's render, lens and noise (in series
+    with the vision: that loop cannot be faster);
     empty_render_per_sim_s: an empty scene rendered at the camera rate (the renderer's
     fixed cost)."""
     out = {}
@@ -270,13 +278,14 @@ def bounds(loops: dict, micro: dict, camera_period_s: float) -> dict:
         out["station_per_sim_s"] = min(station)
         out["max_real_time_factor"] = 1.0 / out["station_per_sim_s"]
     if "rendered" in loops:
-        child = loops["rendered"].get("render_process")
-        if child:  # the child's render, lens and noise: in series with the vision
-            rendering = child["render_per_sim_s"] + child["lens_noise_per_sim_s"]
-        else:
-            rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
+        rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
         out["rendering_per_sim_s"] = rendering
         out["rendered_rest_budget_per_sim_s"] = 1.0 - rendering
+    child = loops.get("rendered_process", {}).get("render_process_times")
+    if child:  # the child's render, lens and noise: in series with the vision
+        out["render_process_frame_per_sim_s"] = (
+            child["render_per_sim_s"] + child["lens_noise_per_sim_s"]
+        )
     if "empty_render_ms" in micro:
         out["empty_render_per_sim_s"] = 1e-3 * micro["empty_render_ms"] / camera_period_s
     return out
@@ -296,6 +305,11 @@ def format_bounds(bounds: dict) -> list[str]:
             line += f" (an empty scene {bounds['empty_render_per_sim_s']:.3f})"
         budget = bounds["rendered_rest_budget_per_sim_s"]
         lines.append(f"{line}; real time leaves {budget:.3f} s/s for the rest of the loop")
+    if "render_process_frame_per_sim_s" in bounds:
+        lines.append(
+            "the render process's frames (render, lens, noise) take "
+            f"{bounds['render_process_frame_per_sim_s']:.3f} s/s in series with the vision"
+        )
     return lines
 
 
@@ -308,11 +322,11 @@ def format_table(result: dict) -> str:
         f"{result['sim_s']:g} s simulated per loop, {result['machine']['cpus']} CPUs, "
         f"industrial controller: {', '.join(controllers)}"
     ]
-    lines.append(f"{'loop':<11}{'build s':>9}{'wall s':>9}{'wall/sim s':>12}{'x real time':>13}")
+    lines.append(f"{'loop':<18}{'build s':>9}{'wall s':>9}{'wall/sim s':>12}{'x real time':>13}")
     for name in names:
         r = loops[name]
         lines.append(
-            f"{name:<11}{r['build_s']:>9.2f}{r['wall_s']:>9.2f}"
+            f"{name:<18}{r['build_s']:>9.2f}{r['wall_s']:>9.2f}"
             f"{r['wall_per_sim_s']:>12.3f}{r['real_time_factor']:>13.1f}"
         )
     lines.append("")
@@ -325,7 +339,7 @@ def format_table(result: dict) -> str:
         )
         lines.append(f"{part:<20}{cells}")
     for name in names:
-        child = loops[name].get("render_process")
+        child = loops[name].get("render_process_times")
         if child:
             lines.append(
                 f"{name}: the render process rendered {child['render_per_sim_s']:.3f} and warped "
@@ -360,7 +374,7 @@ def run_bench(
         print(f"[bench] {loop} loop: {duration:g} s simulated ...", file=sys.stderr, flush=True)
         result["loops"][loop], experiment, simulator = bench_loop(scenario, loop, method, duration)
         experiments.append(experiment)
-        if loop == "rendered" and experiment.sensor is not None:
+        if loop.startswith("rendered") and rendered is None and experiment.sensor is not None:
             rendered = (experiment, simulator)
     if micro_frames > 0:
         result["micro"] = micro_benchmarks(micro_frames, rendered)
@@ -384,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--method", default="predictive-ff")
     parser.add_argument("--duration", type=float, default=2.0, help="simulated s per loop")
     parser.add_argument(
-        "--loops", default=",".join(LOOPS), help="comma-separated: rendered,geometric"
+        "--loops", default=",".join(LOOPS), help=f"comma-separated: {','.join(LOOPS)}"
     )
     parser.add_argument(
         "--micro-frames", type=int, default=10, help="frames per micro-benchmark (0: skip)"

@@ -94,8 +94,9 @@ class CameraConfig:
     # Render at this factor and average down (anti-aliasing, like a pixel's area).
     supersample: int = 1
     # Render, warp and add the noise in a child process beside the simulation (the same
-    # images; systems/render_process.py), or in the simulation's thread (false).
-    render_process: bool = True
+    # images; systems/render_process.py). Faster only with cores to spare beside the CPU
+    # renderer's threads: on 2 cores it is not (`tiltrack bench` compares both loops).
+    render_process: bool = False
 
     def validate(self, prefix: str = "camera") -> None:
         self.intrinsics.validate(f"{prefix}.intrinsics")

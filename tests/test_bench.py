@@ -16,10 +16,10 @@ def result(tmp_path_factory):
     return json.loads((out / "bench.json").read_text())
 
 
-def test_json_has_both_loops_with_every_part(result):
+def test_json_has_every_loop_with_every_part(result):
     assert set(result["loops"]) == set(bench.LOOPS)
     for name, loop in result["loops"].items():
-        assert loop["sensor"] == name
+        assert loop["sensor"] == bench.LOOP_SETTINGS[name]["sensor"]
         assert loop["sim_s"] == pytest.approx(0.06)
         assert loop["wall_s"] > 0 and loop["build_s"] > 0
         assert loop["wall_per_sim_s"] == pytest.approx(loop["wall_s"] / loop["sim_s"])
@@ -40,27 +40,31 @@ def test_shares_sum_to_one(result):
 
 
 def test_parts_are_measured_where_they_run(result):
-    rendered, geometric = result["loops"]["rendered"], result["loops"]["geometric"]
-    for part in ("rendering", "vision", "planner", "plant_controller"):
+    loops = result["loops"]
+    rendered, geometric = loops["rendered"], loops["geometric"]
+    in_child = loops["rendered_process"]
+    assert (rendered["render_process"], in_child["render_process"]) == (False, True)
+    for part in ("rendering", "distortion_noise", "vision", "planner", "plant_controller"):
         assert rendered["parts"][part]["per_sim_s"] > 0.0, part
-    # The default camera renders, warps and adds noise in its render process.
-    assert rendered["parts"]["distortion_noise"]["per_sim_s"] == 0.0
-    child = rendered["render_process"]
+    # The render process renders, warps and adds noise in its own process: the loop's
+    # rendering part is its wait for images, which the child's times are reported beside.
+    assert in_child["parts"]["distortion_noise"]["per_sim_s"] == 0.0
+    child = in_child["render_process_times"]
     assert child["frames"] >= 3
     assert child["render_per_sim_s"] > 0.0 and child["lens_noise_per_sim_s"] > 0.0
-    assert 0.0 < child["wait_per_sim_s"] <= rendered["parts"]["rendering"]["per_sim_s"]
-    assert "render_process" not in geometric
+    assert 0.0 < child["wait_per_sim_s"] <= in_child["parts"]["rendering"]["per_sim_s"]
+    assert "render_process_times" not in rendered and "render_process_times" not in geometric
     assert geometric["parts"]["rendering"]["per_sim_s"] == 0.0
     assert geometric["parts"]["distortion_noise"]["per_sim_s"] == 0.0
     assert geometric["parts"]["vision"]["per_sim_s"] > 0.0
     # Every timed callback ran: 83 Hz planner and feedforward, 50 Hz camera; the default
     # industrial controller evaluates nothing in Python (Drake systems only).
-    for loop in (rendered, geometric):
+    for loop in loops.values():
         assert loop["controller"] == "drake"
         assert "controller" not in loop["calls"]
         assert loop["calls"]["planner"] >= 5
         assert loop["calls"]["feedforward"] >= 5
-    assert rendered["calls"]["rendering"] >= 3
+    assert rendered["calls"]["rendering"] >= 3 and in_child["calls"]["rendering"] >= 3
 
 
 def test_micro_benchmarks_are_included(result):
@@ -79,10 +83,12 @@ def test_bounds_follow_from_the_measured_parts(result):
     # The station runs inside every loop: no loop can be faster than it alone.
     for loop in loops.values():
         assert loop["real_time_factor"] <= bounds["max_real_time_factor"]
-    child = loops["rendered"]["render_process"]
-    rendering = child["render_per_sim_s"] + child["lens_noise_per_sim_s"]
+    rendering = loops["rendered"]["parts"]["rendering"]["per_sim_s"]
     assert bounds["rendering_per_sim_s"] == pytest.approx(rendering)
     assert bounds["rendered_rest_budget_per_sim_s"] == pytest.approx(1.0 - rendering)
+    child = loops["rendered_process"]["render_process_times"]
+    frame = child["render_per_sim_s"] + child["lens_noise_per_sim_s"]
+    assert bounds["render_process_frame_per_sim_s"] == pytest.approx(frame)
     period_ms = 1e3 * load_scenario(result["scenario"]).rates.camera_period_s
     empty_ms = result["micro"]["empty_render_ms"]
     assert bounds["empty_render_per_sim_s"] == pytest.approx(empty_ms / period_ms)
