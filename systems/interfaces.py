@@ -55,16 +55,16 @@ class LinePolynomial(ImmutableValue):
 
     def xi(self, eta):
         if isinstance(eta, float):
-            return _horner(self._scalar_coefficients[0], float(eta))
+            return _horner(self.scalar_coefficients[0], float(eta))
         return np.polyval(self.coefficients, eta)
 
     def dxi_deta(self, eta):
         if isinstance(eta, float):
-            return _horner(self._scalar_coefficients[1], float(eta))
+            return _horner(self.scalar_coefficients[1], float(eta))
         return np.polyval(np.polyder(self.coefficients), eta)
 
     @functools.cached_property
-    def _scalar_coefficients(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    def scalar_coefficients(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """The coefficients and those of the derivative as floats (for scalar eta)."""
         c = np.asarray(self.coefficients)
         return tuple(float(v) for v in c), tuple(float(v) for v in np.polyder(c))

@@ -451,10 +451,17 @@ class PathPlanner(_HorizonPlanner):
             return solve_two_lines(
                 X_RC, lines[0].polynomial, lines[1].polynomial, *self._nominal[:2], self._options
             )
-        for line, p_RN in zip(lines, self._nominal, strict=False):
+        j = self._first_usable_line(lines)
+        if j is None:
+            return "no valid line"
+        return solve_one_line(X_RC, lines[j].polynomial, self._nominal[j], self._options)
+
+    def _first_usable_line(self, lines) -> int | None:
+        """One-line mode's line: the first valid one with a polynomial and a nominal point."""
+        for j, (line, _) in enumerate(zip(lines, self._nominal, strict=False)):
             if line.valid and line.polynomial is not None:
-                return solve_one_line(X_RC, line.polynomial, p_RN, self._options)
-        return "no valid line"
+                return j
+        return None
 
     def solve_steps(
         self,
@@ -509,14 +516,7 @@ class PathPlanner(_HorizonPlanner):
                 self._options,
             )
         else:
-            line = next(
-                (
-                    j
-                    for j, (line, _) in enumerate(zip(lines, self._nominal, strict=False))
-                    if line.valid and line.polynomial is not None
-                ),
-                None,
-            )
+            line = self._first_usable_line(lines)
             if line is None:
                 return ["no valid line"] * n
             out = solve_one_line_batch(

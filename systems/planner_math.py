@@ -328,7 +328,7 @@ def horner_columns(polys) -> np.ndarray:
     """Columns [xi of each line, dxi/deta of each line] of the lines' polynomials:
     `horner_eval` at (eta, eta) gives each line's ``xi`` and ``dxi_deta`` at once, with
     np.polyval's order of operations."""
-    pairs = [p._scalar_coefficients for p in polys]
+    pairs = [p.scalar_coefficients for p in polys]
     return padded_columns([c for c, _ in pairs] + [d for _, d in pairs])
 
 
