@@ -368,6 +368,14 @@ def initial_stamped_image(model: CameraModel) -> StampedImage:
     )
 
 
+def checked_sampling(config: CameraConfig, period_s: float) -> float:
+    """A sampler's camera config validated and its period (positive), as a float."""
+    config.validate()
+    if not period_s > 0.0:
+        raise ValueError(f"camera period must be positive, got {period_s}")
+    return float(period_s)
+
+
 def stamp_frame(
     config: CameraConfig, period_s: float, t: float, x: np.ndarray, rgb: np.ndarray | None
 ) -> StampedImage:
@@ -395,11 +403,8 @@ class CameraSampler(LeafSystem):
 
     def __init__(self, config: CameraConfig, period_s: float, warp: LensWarp | None = None):
         super().__init__()
-        config.validate()
-        if not period_s > 0.0:
-            raise ValueError(f"camera period must be positive, got {period_s}")
         self._config = config
-        self._period = float(period_s)
+        self._period = checked_sampling(config, period_s)
         self._warp = warp or LensWarp.from_model(config.true_model(), config.supersample)
         w, h = self._warp.render_size
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(w, h)))

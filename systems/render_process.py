@@ -36,6 +36,7 @@ from pydrake.systems.framework import LeafSystem
 from systems.camera import (
     CameraConfig,
     LensWarp,
+    checked_sampling,
     initial_stamped_image,
     process_frame,
     sample_rng,
@@ -250,11 +251,8 @@ class ProcessCameraSampler(LeafSystem):
         self, config: CameraConfig, period_s: float, scene_factory: str, scene_args: tuple = ()
     ):
         super().__init__()
-        config.validate()
-        if not period_s > 0.0:
-            raise ValueError(f"camera period must be positive, got {period_s}")
         self._config = config
-        self._period = float(period_s)
+        self._period = checked_sampling(config, period_s)
         self._model = config.true_model()
         self._renderer = RenderProcess(scene_factory, scene_args, config)
         self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
