@@ -20,6 +20,7 @@ fails or dies raises `RenderProcessError` in the simulation, with its traceback.
 import dataclasses
 import importlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -64,7 +65,9 @@ def resolve_factory(name: str):
 
 
 def child_main(fd: str) -> None:
-    """The child's entry: its end of the socket pair, then `serve`."""
+    """The child's entry: its end of the socket pair, then `serve`. Ctrl-C is the
+    simulation's to handle: the child ends when its socket closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     with Connection(int(fd)) as connection:
         serve(connection)
 
