@@ -263,6 +263,12 @@ def _error_result(task: dict, message: str) -> dict:
 
 # --- worker processes: a recycled child per local slot or per Dask worker thread ------
 
+# The environment of workers that run beside others (unless the user's sets it). Drake's CPU
+# renderer (Mesa llvmpipe) renders on every core; runs at once then fight for the cores:
+# one render thread each is faster (6 rendered 1.5 s runs on 2 workers: 15.0-15.1 s
+# against 16.7-18.3 s with the default threads; 19.9 s on one worker).
+PARALLEL_CHILD_ENV = {"LP_NUM_THREADS": "1"}
+
 
 @dataclass(frozen=True)
 class Recycling:
@@ -280,8 +286,9 @@ class RecycledChild:
     doing). Tasks and results travel pickled over a pair of pipes. Unlike
     multiprocessing, it also works inside daemonic processes (Dask workers)."""
 
-    def __init__(self, recycling: Recycling):
+    def __init__(self, recycling: Recycling, env: dict[str, str] | None = None):
         self.recycling = recycling
+        self._env = dict(env or {})
         self._process: subprocess.Popen | None = None
         self._to_child = None
         self._from_child = None
@@ -292,7 +299,7 @@ class RecycledChild:
     def _start(self) -> None:
         parent_read, child_write = os.pipe()
         child_read, parent_write = os.pipe()
-        env = dict(os.environ)
+        env = {**self._env, **os.environ}  # what the user set wins
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         code = "import sys; from diagrams.sweep import _child_loop; _child_loop(*sys.argv[1:])"
         self._process = subprocess.Popen(
@@ -388,7 +395,7 @@ def run_task_in_child(task: dict, recycling: Recycling) -> dict:
     if child is None or child.recycling != recycling:
         if child is not None:
             child.close()
-        child = _children.child = RecycledChild(recycling)
+        child = _children.child = RecycledChild(recycling, PARALLEL_CHILD_ENV)
     return child.run(task)
 
 
@@ -412,7 +419,8 @@ def _run_local(tasks: list[dict], workers: int, recycling: Recycling, on_result)
     todo = collections.deque(tasks)
     lock = threading.Lock()
     finished: queue.Queue = queue.Queue()
-    children = [RecycledChild(recycling) for _ in range(workers)]
+    env = PARALLEL_CHILD_ENV if workers > 1 else None
+    children = [RecycledChild(recycling, env) for _ in range(workers)]
 
     def serve(child: RecycledChild) -> None:
         while True:

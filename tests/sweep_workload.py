@@ -85,4 +85,5 @@ def run_first_order(params: dict) -> dict:
         "pixel_error_px": {"mean": None, "max": None},
         "sim_time_s": float(simulator.get_context().get_time()),
         "wall_time_s": time.perf_counter() - start,
+        "render_threads": os.environ.get("LP_NUM_THREADS", "default"),
     }

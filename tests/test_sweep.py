@@ -79,8 +79,9 @@ def _check_ok_rows(rows):
         assert row["run_wall_time_s"] > 0 and row["worker_rss_mb"] > 10
 
 
-def test_sweep_on_local_dask_cluster(tmp_path):
+def test_sweep_on_local_dask_cluster(tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
     spec = SweepSpec(
         name="dask",
         scenario="first-order-lag",
@@ -106,6 +107,7 @@ def test_sweep_on_local_dask_cluster(tmp_path):
     failed = [r for r in rows if r["fail"]]
     assert len(ok) == len(failed) == 6
     _check_ok_rows(ok)
+    assert {str(r["render_threads"]) for r in ok} == {"1"}  # Dask workers run side by side
     for row in failed:
         assert row["status"] == "error"
         assert row["error"] == f"ValueError: requested failure (seed {row['seed']})"
@@ -137,7 +139,8 @@ def test_sweep_on_local_dask_cluster(tmp_path):
     assert len((tmp_path / "runs.jsonl").read_text().splitlines()) == 12
 
 
-def test_local_workers_cli_with_failure_and_crash(tmp_path, capsys):
+def test_local_workers_cli_with_failure_and_crash(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
     spec_path = tmp_path / "local.yaml"
     spec_path.write_text(
         f"name: local\nscenario: first-order-lag\nrunner: {RUNNER}\n"
@@ -149,6 +152,10 @@ def test_local_workers_cli_with_failure_and_crash(tmp_path, capsys):
     assert len(rows) == 4
     _check_ok_rows(rows)
     assert len({r["worker_pid"] for r in rows}) == 2
+    # Workers beside each other render on one thread each; a single worker on every core.
+    assert {str(r["render_threads"]) for r in rows} == {"1"}
+    rows = run_sweep(load_spec(spec_path), tmp_path / "one", workers=1)
+    assert {r["render_threads"] for r in rows} == {"default"}
 
     # A run whose process dies (as in a C++ crash) is recorded; the others complete.
     spec_path.write_text(spec_path.read_text() + "  lag.table_mb: 0.1\n")
