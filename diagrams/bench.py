@@ -101,7 +101,7 @@ class PartTimer:
 def _timed_callbacks() -> list[tuple[object, str, str]]:
     """(class or module, attribute, part) of every callback the bench times."""
     from systems import camera
-    from systems.camera import CameraSampler
+    from systems.camera import CameraSampler, FrameSampler
     from systems.feedforward import FeedforwardController
     from systems.geometric_sensor import GeometricLineSensor
     from systems.industrial_controller import IndustrialController
@@ -111,7 +111,7 @@ def _timed_callbacks() -> list[tuple[object, str, str]]:
 
     return [
         (CameraSampler, "_update", "rendering"),
-        (CameraSampler, "_output", "rendering"),
+        (FrameSampler, "_output", "rendering"),
         (ProcessCameraSampler, "_update", "rendering"),
         (ProcessCameraSampler, "_output", "rendering"),
         (camera, "process_frame", "distortion_noise"),

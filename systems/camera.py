@@ -368,31 +368,58 @@ def initial_stamped_image(model: CameraModel) -> StampedImage:
     )
 
 
-def checked_sampling(config: CameraConfig, period_s: float) -> float:
-    """A sampler's camera config validated and its period (positive), as a float."""
-    config.validate()
-    if not period_s > 0.0:
-        raise ValueError(f"camera period must be positive, got {period_s}")
-    return float(period_s)
-
-
-def stamp_frame(
-    config: CameraConfig, period_s: float, t: float, x: np.ndarray, rgb: np.ndarray | None
-) -> StampedImage:
-    """The frame sampled at t = k·period: stamp t + jitter_k (stream (seed, k)), q_a and v_a
-    at t from the state x = (q, v), and ``rgb`` (None: still to be rendered)."""
+def stamp_frame(config: CameraConfig, period_s: float, t: float, x: np.ndarray) -> StampedImage:
+    """The frame sampled at t = k·period, its image still to come (rgb None): stamp
+    t + jitter_k (stream (seed, k)), q_a and v_a at t from the state x = (q, v)."""
     index = round(t / period_s)
     jitter = exposure_jitter(config.seed, index, config.exposure_jitter_s)
     return StampedImage(
         exposure_time=t + jitter,
-        rgb=rgb,
+        rgb=None,
         q_a=np.array(x[:NUM_JOINTS]),
         v_a=np.array(x[NUM_JOINTS:]),
         sequence=index,
     )
 
 
-class CameraSampler(LeafSystem):
+class FrameSampler(LeafSystem):
+    """What every camera sampler shares: the config, the period, and (`_declare_sampling`)
+    the "state" input (12 = q, v of the KR6), the frame in one abstract state, updated at
+    t_k = k·period by the subclass's ``_update``, and the "stamped_image" output."""
+
+    def __init__(self, config: CameraConfig, period_s: float):
+        super().__init__()
+        config.validate()
+        if not period_s > 0.0:
+            raise ValueError(f"camera period must be positive, got {period_s}")
+        self._config = config
+        self._period = float(period_s)
+
+    def _declare_sampling(self, model: CameraModel) -> None:
+        self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
+        self._state_index = self.DeclareAbstractState(
+            AbstractValue.Make(initial_stamped_image(model))
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareAbstractOutputPort(
+            "stamped_image",
+            lambda: AbstractValue.Make(initial_stamped_image(model)),
+            self._output,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
+        )
+
+    def _stamp(self, context) -> StampedImage:
+        x = self.GetInputPort("state").Eval(context)
+        return stamp_frame(self._config, self._period, context.get_time(), x)
+
+    def _update(self, context, state) -> None:
+        raise NotImplementedError
+
+    def _output(self, context, output) -> None:
+        output.set_value(context.get_abstract_state(self._state_index).get_value())
+
+
+class CameraSampler(FrameSampler):
     """Zero-order hold of the camera at ``period_s``: lens, noise, exposure stamp.
 
     Inputs: "color_image" (ImageRgba8U, the ideal render), "state" (12 = q, v of the KR6).
@@ -402,40 +429,23 @@ class CameraSampler(LeafSystem):
     """
 
     def __init__(self, config: CameraConfig, period_s: float, warp: LensWarp | None = None):
-        super().__init__()
-        self._config = config
-        self._period = checked_sampling(config, period_s)
+        super().__init__(config, period_s)
         self._warp = warp or LensWarp.from_model(config.true_model(), config.supersample)
         w, h = self._warp.render_size
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(w, h)))
-        self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
-        self._state_index = self.DeclareAbstractState(
-            AbstractValue.Make(initial_stamped_image(self._warp.model))
-        )
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareAbstractOutputPort(
-            "stamped_image",
-            lambda: AbstractValue.Make(initial_stamped_image(self._warp.model)),
-            self._output,
-            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
-        )
+        self._declare_sampling(self._warp.model)
 
     @property
     def warp(self) -> LensWarp:
         return self._warp
 
     def _update(self, context, state) -> None:
-        t = context.get_time()
-        x = self.GetInputPort("state").Eval(context)
-        frame = stamp_frame(self._config, self._period, t, x, rgb=None)
+        frame = self._stamp(context)
         image = self.GetInputPort("color_image").Eval(context)
         rng = sample_rng(self._config.seed, frame.sequence)
         rgb = process_frame(image.data, self._warp, self._config.noise_sigma, rng)
         value = dataclasses.replace(frame, rgb=rgb)
         state.get_mutable_abstract_state(self._state_index).set_value(value)
-
-    def _output(self, context, output) -> None:
-        output.set_value(context.get_abstract_state(self._state_index).get_value())
 
 
 def make_fixed_camera_scene(config: CameraConfig, X_WC: RigidTransform, workpiece=None, floor=True):

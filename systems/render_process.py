@@ -31,18 +31,8 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 
-from systems.camera import (
-    CameraConfig,
-    LensWarp,
-    checked_sampling,
-    initial_stamped_image,
-    process_frame,
-    sample_rng,
-    stamp_frame,
-)
+from systems.camera import CameraConfig, FrameSampler, LensWarp, process_frame, sample_rng
 from systems.interfaces import NUM_JOINTS, StampedImage
 
 # Seconds the child may take to import Drake and build its scene.
@@ -240,7 +230,7 @@ class RenderProcess:
         return f"the render process exited (code {code}) {when}"
 
 
-class ProcessCameraSampler(LeafSystem):
+class ProcessCameraSampler(FrameSampler):
     """`CameraSampler`'s ports and images, rendered by a `RenderProcess`.
 
     Input: "state" (12 = q, v of the KR6). Output: "stamped_image" (StampedImage). At
@@ -253,22 +243,9 @@ class ProcessCameraSampler(LeafSystem):
     def __init__(
         self, config: CameraConfig, period_s: float, scene_factory: str, scene_args: tuple = ()
     ):
-        super().__init__()
-        self._config = config
-        self._period = checked_sampling(config, period_s)
-        self._model = config.true_model()
+        super().__init__(config, period_s)
         self._renderer = RenderProcess(scene_factory, scene_args, config)
-        self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
-        self._state_index = self.DeclareAbstractState(
-            AbstractValue.Make(initial_stamped_image(self._model))
-        )
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareAbstractOutputPort(
-            "stamped_image",
-            lambda: AbstractValue.Make(initial_stamped_image(self._model)),
-            self._output,
-            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
-        )
+        self._declare_sampling(config.true_model())
 
     @property
     def render_process(self) -> RenderProcess:
@@ -279,8 +256,7 @@ class ProcessCameraSampler(LeafSystem):
         self._renderer.close()
 
     def _update(self, context, state) -> None:
-        x = self.GetInputPort("state").Eval(context)
-        pending = stamp_frame(self._config, self._period, context.get_time(), x, rgb=None)
+        pending = self._stamp(context)
         self._renderer.submit(pending.sequence, pending.q_a)
         state.get_mutable_abstract_state(self._state_index).set_value(pending)
 
