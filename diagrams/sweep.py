@@ -60,6 +60,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from systems.child_process import start_python
+
 DEFAULT_RUNNER = "diagrams.experiment:run_from_params"
 # A worker process is replaced after this many runs at most ...
 DEFAULT_RECYCLE_EVERY = 20
@@ -299,14 +301,12 @@ class RecycledChild:
     def _start(self) -> None:
         parent_read, child_write = os.pipe()
         child_read, parent_write = os.pipe()
-        env = {**self._env, **os.environ}  # what the user set wins
-        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         code = "import sys; from diagrams.sweep import _child_loop; _child_loop(*sys.argv[1:])"
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", code, str(child_read), str(child_write)],
-            pass_fds=(child_read, child_write),
-            env=env,
-            stdin=subprocess.DEVNULL,
+        self._process = start_python(
+            code,
+            [str(child_read), str(child_write)],
+            pass_fds=[child_read, child_write],
+            env=self._env,  # what the user set wins
         )
         os.close(child_read)
         os.close(child_write)

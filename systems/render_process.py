@@ -19,11 +19,9 @@ fails or dies raises `RenderProcessError` in the simulation, with its traceback.
 
 import dataclasses
 import importlib
-import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 import traceback
 import weakref
@@ -33,6 +31,7 @@ from multiprocessing.connection import Connection
 import numpy as np
 
 from systems.camera import CameraConfig, FrameSampler, LensWarp, process_frame, sample_rng
+from systems.child_process import start_python
 from systems.interfaces import NUM_JOINTS, StampedImage
 
 # Seconds the child may take to import Drake and build its scene.
@@ -125,15 +124,9 @@ class RenderProcess:
         # A fresh interpreter on one end of a socket pair (not multiprocessing's spawn,
         # which would re-run the user's __main__ script in the child).
         parent_end, child_end = socket.socketpair()
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         code = "import sys; from systems.render_process import child_main; child_main(sys.argv[1])"
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", code, str(child_end.fileno())],
-            pass_fds=(child_end.fileno(),),
-            env=env,
-            stdin=subprocess.DEVNULL,
-        )
+        fd = child_end.fileno()
+        self._process = start_python(code, [str(fd)], pass_fds=[fd])
         child_end.close()
         self._connection = Connection(parent_end.detach())
         self._connection.send((scene_factory, tuple(scene_args), config))
