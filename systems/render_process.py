@@ -135,7 +135,7 @@ class RenderProcess:
         self._shape = (model.height, model.width, 3)
         self._ready = False
         self._pending: int | None = None
-        self._images: dict[int, np.ndarray] = {}
+        self._kept: tuple[int, np.ndarray] | None = None  # the last frame received
         self.times = RenderTimes()
 
     @property
@@ -158,13 +158,13 @@ class RenderProcess:
     def fetch(self, index: int, q: np.ndarray) -> np.ndarray:
         """The image of frame ``index`` at ``q``: the one in flight or kept, else rendered
         now (a frame evaluated again from another context)."""
-        if index not in self._images:
+        if self._kept is None or self._kept[0] != index:
             if self._pending != index:
                 self.submit(index, q)
             start = time.perf_counter()
             self._receive()
             self.times.wait_s += time.perf_counter() - start
-        return self._images[index]
+        return self._kept[1]
 
     def close(self) -> None:
         """Receive the frame in flight (it stays fetchable), then stop the child."""
@@ -203,7 +203,7 @@ class RenderProcess:
         except EOFError as e:
             raise RenderProcessError(self._died(f"while sending frame {index}")) from e
         image = np.frombuffer(buffer, dtype=np.uint8).reshape(self._shape)
-        self._images = {index: image}
+        self._kept = (index, image)
         self._pending = None
         self.times.frames += 1
         self.times.render_s += render_s
