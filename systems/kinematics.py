@@ -143,11 +143,25 @@ def _acos_or_none(x: float) -> float | None:
     return math.acos(x)
 
 
+def _wrist_entries(c1, s1, c23, s23, R):
+    """Entries 02, 12, 22, 20, 21 of M = R_0c^T R, R_0c = Rz(theta1) Ry(theta2 + theta3)
+    (the OPW wrist is ZYZ in M): for floats (`_ik_raw`) and arrays (`_ik_raw_batch`) alike,
+    with ``R`` indexable as R[i][j]."""
+    (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = R
+    u2 = c1 * R02 + s1 * R12
+    m02 = c23 * u2 - s23 * R22
+    m12 = -s1 * R02 + c1 * R12
+    m22 = s23 * u2 + c23 * R22
+    m20 = s23 * (c1 * R00 + s1 * R10) + c23 * R20
+    m21 = s23 * (c1 * R01 + s1 * R11) + c23 * R21
+    return m02, m12, m22, m20, m21
+
+
 def _ik_raw(R: list[list[float]], p: list[float]) -> tuple[list[list[float]], float, float]:
     """OPW solutions (model angles in [-pi, pi)); also the wrist-centre distances."""
-    R00, R01, R02 = R[0]
-    R10, R11, R12 = R[1]
-    R20, R21, R22 = R[2]
+    R00, _R01, R02 = R[0]
+    R10, _R11, R12 = R[1]
+    R20, _R21, R22 = R[2]
     cx = p[0] - C4 * R02
     cy = p[1] - C4 * R12
     cz = p[2] - C4 * R22
@@ -179,13 +193,7 @@ def _ik_raw(R: list[list[float]], p: list[float]) -> tuple[list[list[float]], fl
     for theta1, theta2, theta3 in arms:
         c1, s1_ = math.cos(theta1), math.sin(theta1)
         c23, s23 = math.cos(theta2 + theta3), math.sin(theta2 + theta3)
-        # M = R_0c^T R with R_0c = Rz(theta1) Ry(theta2 + theta3); wrist is ZYZ in OPW.
-        u2 = c1 * R02 + s1_ * R12
-        m02 = c23 * u2 - s23 * R22
-        m12 = -s1_ * R02 + c1 * R12
-        m22 = s23 * u2 + c23 * R22
-        m20 = s23 * (c1 * R00 + s1_ * R10) + c23 * R20
-        m21 = s23 * (c1 * R01 + s1_ * R11) + c23 * R21
+        m02, m12, m22, m20, m21 = _wrist_entries(c1, s1_, c23, s23, R)
         theta5 = math.atan2(math.hypot(m02, m12), m22)
         if math.sin(theta5) > _SINGULAR_SIN5 or m22 < 0.0:
             theta4 = math.atan2(m12, m02)
@@ -295,9 +303,8 @@ def _ik_raw_batch(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     and an (N, 8) mask of the branches that exist (the shoulder reaches the wrist centre).
     The arithmetic of `_ik_raw`, element by element (numpy's arctan2, cos, ... may differ
     from math's in the last bit)."""
-    R00, R01, R02 = R[:, 0, 0], R[:, 0, 1], R[:, 0, 2]
-    R10, R11, R12 = R[:, 1, 0], R[:, 1, 1], R[:, 1, 2]
-    R20, R21, R22 = R[:, 2, 0], R[:, 2, 1], R[:, 2, 2]
+    Rb = [[R[:, i, j] for j in range(3)] for i in range(3)]
+    (R00, _R01, R02), (R10, _R11, R12), (R20, _R21, R22) = Rb
     cx = p[:, 0] - C4 * R02
     cy = p[:, 1] - C4 * R12
     cz = p[:, 2] - C4 * R22
@@ -323,12 +330,7 @@ def _ik_raw_batch(R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     t3 = (-_PM * delta[:, None] - _PSI3).reshape(4, -1)
     c1, s1_ = np.cos(t1), np.sin(t1)
     c23, s23 = np.cos(t2 + t3), np.sin(t2 + t3)
-    u2 = c1 * R02 + s1_ * R12
-    m02 = c23 * u2 - s23 * R22
-    m12 = -s1_ * R02 + c1 * R12
-    m22 = s23 * u2 + c23 * R22
-    m20 = s23 * (c1 * R00 + s1_ * R10) + c23 * R20
-    m21 = s23 * (c1 * R01 + s1_ * R11) + c23 * R21
+    m02, m12, m22, m20, m21 = _wrist_entries(c1, s1_, c23, s23, Rb)
     theta5 = np.arctan2(np.hypot(m02, m12), m22)
     theta4 = np.arctan2(m12, m02)
     theta6 = np.arctan2(m21, -m20)
