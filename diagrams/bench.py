@@ -155,7 +155,7 @@ def _simulate(experiment: Experiment, duration: float) -> tuple[float, Simulator
     context = simulator.get_mutable_context()
     experiment.station.set_initial_positions(context, experiment.q_initial)
     simulator.Initialize()
-    renderer = getattr(experiment.camera_sampler, "render_process", None)
+    renderer = experiment.render_process
     if renderer is not None:
         renderer.wait_ready()  # its start-up overlaps the build; it is not loop time
     start = time.perf_counter()
@@ -232,7 +232,7 @@ def bench_loop(
         "parts": parts,
         "calls": calls,
     }
-    renderer = getattr(experiment.camera_sampler, "render_process", None)
+    renderer = experiment.render_process
     if renderer is not None:
         times = renderer.times
         result["render_process_times"] = {

@@ -26,7 +26,7 @@ from systems.measurement_log import MeasurementLogger
 from systems.path_planner import NoSensorPlanner, PathPlanner
 from systems.pd_servo import PdVisualServo
 from systems.reference_path import ReferencePath, check_reachable
-from systems.render_process import ProcessCameraSampler
+from systems.render_process import ProcessCameraSampler, RenderProcess
 from systems.vision import VisionSystem
 from systems.workpiece import Workpiece, build_workpiece
 
@@ -50,10 +50,17 @@ class Experiment:
     measurement_log: MeasurementLogger | None
     q_initial: np.ndarray
 
+    @property
+    def render_process(self) -> RenderProcess | None:
+        """The camera's render process (`camera.render_process`), else None."""
+        if isinstance(self.camera_sampler, ProcessCameraSampler):
+            return self.camera_sampler.render_process
+        return None
+
     def close(self) -> None:
         """Stop the camera's render process, if any (again: no effect)."""
-        if isinstance(self.camera_sampler, ProcessCameraSampler):
-            self.camera_sampler.close()
+        if self.render_process is not None:
+            self.render_process.close()
 
 
 # What the render process builds: the station's scene and camera (systems/render_process.py).

@@ -244,10 +244,6 @@ class ProcessCameraSampler(FrameSampler):
     def render_process(self) -> RenderProcess:
         return self._renderer
 
-    def close(self) -> None:
-        """Stop the child process (also at garbage collection and at exit)."""
-        self._renderer.close()
-
     def _update(self, context, state) -> None:
         pending = self._stamp(context)
         self._renderer.submit(pending.sequence, pending.q_a)
